@@ -1,0 +1,201 @@
+"""Dataclasses <-> TOML tables, with validation that names the key.
+
+A section is a frozen dataclass. Each field may carry ``metadata`` with
+``min``, ``max`` (inclusive), ``choices``, ``unit`` and ``doc``; ``__post_init__``
+may raise :class:`ValueError` for checks across fields. :func:`load_section`
+turns a TOML table into the dataclass, refusing unknown keys, wrong types and
+values out of range with a :class:`ConfigError` that names the dotted key, the
+value and what is allowed. Supported field types: bool, int, float, str,
+``Literal[...]``, ``X | None``, ``tuple[T, ...]``, nested dataclasses and
+``dict[str, T]``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import types
+import typing
+from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_hints
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """An invalid configuration value: ``key`` (dotted), ``value`` and ``allowed``."""
+
+    def __init__(self, key: str, value: Any, allowed: str, source: str | None = None) -> None:
+        self.key = key
+        self.value = value
+        self.allowed = allowed
+        self.source = source
+        where = f"{source}: " if source else ""
+        super().__init__(f"{where}{key} = {value!r} is not allowed: {allowed}")
+
+
+def _describe(meta: typing.Mapping[str, Any], typ: Any) -> str:
+    unit = f" {meta['unit']}" if "unit" in meta else ""
+    if "choices" in meta:
+        return "one of " + ", ".join(repr(c) for c in meta["choices"])
+    lo, hi = meta.get("min"), meta.get("max")
+    name = getattr(typ, "__name__", str(typ))
+    if lo is not None and hi is not None:
+        return f"a {name} from {lo} to {hi}{unit}"
+    if lo is not None:
+        return f"a {name} >= {lo}{unit}"
+    if hi is not None:
+        return f"a {name} <= {hi}{unit}"
+    return f"a {name}{unit}"
+
+
+def _check_range(key: str, value: Any, meta: typing.Mapping[str, Any], typ: Any) -> None:
+    if "choices" in meta and value not in meta["choices"]:
+        raise ConfigError(key, value, _describe(meta, typ))
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(key, value, _describe(meta, typ) + " (finite)")
+        lo, hi = meta.get("min"), meta.get("max")
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            raise ConfigError(key, value, _describe(meta, typ))
+
+
+def _convert(key: str, raw: Any, typ: Any, meta: typing.Mapping[str, Any]) -> Any:
+    if typ is Any:
+        return raw  # validated later by whoever owns the table (e.g. sim_hal's plant)
+    origin = get_origin(typ)
+    if origin in (Union, types.UnionType):
+        args = [a for a in get_args(typ) if a is not type(None)]
+        if raw is None:
+            return None
+        if len(args) == 1:
+            return _convert(key, raw, args[0], meta)
+        for a in args:
+            try:
+                return _convert(key, raw, a, meta)
+            except ConfigError:
+                continue
+        raise ConfigError(key, raw, " or ".join(getattr(a, "__name__", str(a)) for a in args))
+    if origin is Literal:
+        allowed = get_args(typ)
+        if raw not in allowed:
+            raise ConfigError(key, raw, "one of " + ", ".join(repr(a) for a in allowed))
+        return raw
+    if origin is tuple:
+        args = get_args(typ)
+        if not isinstance(raw, (list, tuple)):
+            raise ConfigError(key, raw, f"an array ({_type_name(typ)})")
+        if len(args) == 2 and args[1] is Ellipsis:
+            out = tuple(_convert(f"{key}[{i}]", v, args[0], meta) for i, v in enumerate(raw))
+        else:
+            if len(raw) != len(args):
+                raise ConfigError(key, raw, f"an array of {len(args)} values")
+            out = tuple(_convert(f"{key}[{i}]", v, a, meta) for i, (v, a) in enumerate(zip(raw, args)))
+        n = meta.get("len")
+        if n is not None and len(out) != n:
+            raise ConfigError(key, raw, f"an array of {n} values")
+        return out
+    if origin is dict:
+        _, vtyp = get_args(typ)
+        if not isinstance(raw, dict):
+            raise ConfigError(key, raw, "a table")
+        return {str(k): _convert(f"{key}.{k}", v, vtyp, meta) for k, v in raw.items()}
+    if dataclasses.is_dataclass(typ):
+        if not isinstance(raw, dict):
+            raise ConfigError(key, raw, f"a table ([{key}])")
+        return load_section(typ, raw, key)
+    if typ is bool:
+        if not isinstance(raw, bool):
+            raise ConfigError(key, raw, "true or false")
+        return raw
+    if typ is int:
+        if isinstance(raw, bool) or not isinstance(raw, int):
+            raise ConfigError(key, raw, _describe(meta, int) + " (an integer)")
+        _check_range(key, raw, meta, int)
+        return raw
+    if typ is float:
+        if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+            raise ConfigError(key, raw, _describe(meta, float) + " (a number)")
+        value = float(raw)
+        _check_range(key, value, meta, float)
+        return value
+    if typ is str:
+        if not isinstance(raw, str):
+            raise ConfigError(key, raw, "a string")
+        _check_range(key, raw, meta, str)
+        return raw
+    raise TypeError(f"{key}: unsupported field type {typ!r}")
+
+
+def _type_name(typ: Any) -> str:
+    return getattr(typ, "__name__", None) or str(typ).replace("typing.", "")
+
+
+_HINTS: dict[type, dict[str, Any]] = {}
+
+
+def hints(cls: type) -> dict[str, Any]:
+    if cls not in _HINTS:
+        _HINTS[cls] = get_type_hints(cls)
+    return _HINTS[cls]
+
+
+def load_section(cls: type[T], table: typing.Mapping[str, Any], prefix: str) -> T:
+    """Build dataclass ``cls`` from ``table``; missing keys take the defaults."""
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
+    unknown = [k for k in table if k not in fields]
+    if unknown:
+        k = unknown[0]
+        near = difflib.get_close_matches(k, list(fields), n=1)
+        hint = f"did you mean '{near[0]}'? " if near else ""
+        raise ConfigError(_join(prefix, k), table[k], f"a known key: {hint}keys of [{prefix or 'top level'}] are {', '.join(fields)}")
+    kwargs: dict[str, Any] = {}
+    h = hints(cls)
+    for name, f in fields.items():
+        if name in table:
+            kwargs[name] = _convert(_join(prefix, name), table[name], h[name], f.metadata)
+    try:
+        obj = cls(**kwargs)
+    except ConfigError:
+        raise
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(prefix or "config", dict(table), str(exc)) from exc
+    # defaults are checked too: a default out of its own range is a bug worth knowing
+    for name, f in fields.items():
+        if name not in kwargs:
+            _check_range(_join(prefix, name), getattr(obj, name), f.metadata, h[name])
+    return obj
+
+
+def _join(prefix: str, key: str) -> str:
+    return f"{prefix}.{key}" if prefix else key
+
+
+def to_table(obj: Any) -> Any:
+    """A dataclass as plain TOML-ready values (tuples become lists, None is left out)."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            if v is None:
+                continue
+            out[f.name] = to_table(v)
+        return out
+    if isinstance(obj, dict):
+        return {k: to_table(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_table(v) for v in obj]
+    return obj
+
+
+def field_docs(cls: type, prefix: str = "") -> list[tuple[str, str, str]]:
+    """(key, allowed, doc) for every field, recursively: for ``config --explain``."""
+    rows: list[tuple[str, str, str]] = []
+    h = hints(cls)
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+        key = _join(prefix, f.name)
+        typ = h[f.name]
+        if dataclasses.is_dataclass(typ):
+            rows.extend(field_docs(typ, key))
+        else:
+            rows.append((key, _describe(f.metadata, typ) if get_origin(typ) is None else _type_name(typ), f.metadata.get("doc", "")))
+    return rows

@@ -1,0 +1,176 @@
+"""The firmware: a profile's tasks under one scheduler, with lifecycle and safe stop.
+
+Nothing here knows whether the ports are real or simulated. A simulator hooks
+itself in with :meth:`Firmware.scheduler` ``.add_before_tick`` (the plant steps
+to the tick's time before the tasks run).
+"""
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from types import FrameType
+from typing import Any
+
+from hal.ports import Ports
+from firmware_py.config import RobotConfig
+from firmware_py.lifecycle import Lifecycle, State
+from firmware_py.profiles import BuildContext, builder
+from firmware_py.scheduler import Scheduler
+from firmware_py.supervisor import Supervisor
+from firmware_py.topics import Topics
+
+log = logging.getLogger(__name__)
+
+
+class Firmware:
+    def __init__(self, config: RobotConfig, ports: Ports, profile: str | None = None) -> None:
+        self.config = config
+        self.profile = profile or config.robot.profile
+        self.ports = ports
+        self.topics = Topics()
+        self.supervisor = Supervisor()
+        self.lifecycle = Lifecycle()
+        self.stop_signal: str | None = None
+        self.stop_result: dict[str, Any] | None = None
+        ctx = BuildContext(config, ports, self.topics, self.supervisor, self.lifecycle)
+        self.parts = builder(self.profile)(ctx)
+        sc = config.scheduler
+        self.scheduler = Scheduler(
+            ports.clock, self.parts.tasks, base_tick_hz=sc.base_tick_hz,
+            overrun_policy=sc.overrun_policy, late_policy=sc.late_policy,
+            on_fault=lambda name, detail: self.supervisor.report(f"task-overrun:{name}", detail, "log", source="scheduler"),
+            on_task_error=self._task_error,
+        )
+        self.scheduler.add_before_tick(self._set_time)
+
+    # ---- hooks ---------------------------------------------------------------
+    def _set_time(self, tick: int, now_ns: int) -> None:
+        self.supervisor.now_s = tick * self.scheduler.tick_ns / 1e9
+
+    def _task_error(self, name: str, exc: BaseException) -> None:
+        log.exception("task %s raised", name, exc_info=exc)
+        self.supervisor.report(f"task-crash:{name}", f"{type(exc).__name__}: {exc}", "safe-stop", source=name)
+
+    # ---- lifecycle -----------------------------------------------------------
+    def start(self) -> None:
+        """unconfigured -> inactive -> active."""
+        self.lifecycle.configure()
+        self.lifecycle.activate()
+
+    def should_stop(self) -> bool:
+        return self.stop_signal is not None or self.supervisor.stop_request is not None
+
+    def run(self, duration_s: float | None, on_progress: Callable[[float], None] | None = None,
+            extra_stop: Callable[[], bool] | None = None) -> None:
+        """Tick until the duration, a signal, or a fault that asks for a safe stop."""
+        stop = self.should_stop if extra_stop is None else (lambda: self.should_stop() or extra_stop())
+        self.scheduler.run(duration_s, should_stop=stop, on_progress=on_progress)
+
+    def safe_stop(self, reason: str) -> dict[str, Any]:
+        """Drive every actuator to its safe state, ticking the scheduler meanwhile."""
+        if self.lifecycle.state is State.ACTIVE:
+            self.lifecycle.begin_stop()
+        t0 = self.scheduler.sim_time_s
+        for a in self.parts.actuators:
+            try:
+                a.begin_safe_stop(reason)
+            except Exception as exc:  # noqa: BLE001 - one actuator's failure must not stop the others'
+                log.exception("safe stop of %s failed to start", a.name, exc_info=exc)
+                self.supervisor.report(f"safe-stop-failed:{a.name}", str(exc), "log", source="firmware")
+        timeout = self.config.supervisor.safe_stop_timeout_s
+        max_ticks = max(1, round(timeout * self.scheduler.base_tick_hz))
+        ticks = 0
+        while not all(self._safe(a) for a in self.parts.actuators) and ticks < max_ticks:
+            self.scheduler.step()
+            ticks += 1
+        unsafe = [a.name for a in self.parts.actuators if not self._safe(a)]
+        if unsafe:
+            self.supervisor.report("safe-stop-timeout", f"not safe after {timeout} s: {', '.join(unsafe)}", "log", source="firmware")
+        if self.lifecycle.state is State.STOPPING:
+            self.lifecycle.stopped()
+        self.stop_result = {"reason": reason, "took_s": round(self.scheduler.sim_time_s - t0, 6),
+                            "ticks": ticks, "all_safe": not unsafe}
+        log.info("safe stop (%s) took %d ticks; all safe: %s", reason, ticks, not unsafe)
+        return self.stop_result
+
+    @staticmethod
+    def _safe(a: Any) -> bool:
+        try:
+            return bool(a.is_safe())
+        except Exception:  # noqa: BLE001 - an actuator that cannot tell is not safe
+            return False
+
+    def close(self) -> None:
+        for closer in reversed(self.parts.closers):
+            try:
+                closer()
+            except Exception as exc:  # noqa: BLE001
+                log.warning("closing failed: %s", exc)
+        if self.lifecycle.state in (State.INACTIVE, State.UNCONFIGURED):
+            self.lifecycle.finalize()
+
+    # ---- signals -------------------------------------------------------------
+    @contextmanager
+    def signals_stop(self) -> Iterator[None]:
+        """SIGINT and SIGTERM ask for a stop; the safe stop runs before exit."""
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+
+        def handler(signum: int, frame: FrameType | None) -> None:
+            name = signal.Signals(signum).name
+            if self.stop_signal is None:
+                log.warning("%s: stopping safely", name)
+            self.stop_signal = name
+
+        old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            yield
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+
+    # ---- reporting -----------------------------------------------------------
+    def summary(self) -> dict[str, Any]:
+        sch = self.scheduler
+        tasks = {}
+        for r in sch.reports():
+            tasks[r.name] = {
+                "period_ms": r.period_s * 1e3, "priority": r.priority, "budget_us": r.budget_us,
+                "runs": r.runs, "overruns": r.overruns, "errors": r.errors,
+                "run_us_p50": round(r.run_us_p50, 2), "run_us_p99": round(r.run_us_p99, 2),
+                "run_us_max": round(r.run_us_max, 2), "late_us_p50": round(r.late_us_p50, 2),
+                "late_us_p99": round(r.late_us_p99, 2), "late_us_max": round(r.late_us_max, 2),
+            }
+        counters = {}
+        for rep in self.parts.reporters:
+            counters[rep.name] = rep.counters()
+        actuators = {}
+        for a in self.parts.actuators:
+            try:
+                actuators[a.name] = a.final_state()
+            except Exception as exc:  # noqa: BLE001
+                actuators[a.name] = {"error": str(exc)}
+        return {
+            "profile": self.profile,
+            "ticks": sch.tick,
+            "base_tick_hz": sch.base_tick_hz,
+            "sim_time_s": round(sch.sim_time_s, 6),
+            "wall_time_s": round(sch.wall_s, 6),
+            "skipped_ticks": sch.skipped_ticks,
+            "tick_late_us_p50": round(sch.tick_lateness_us.quantile(0.5), 2),
+            "tick_late_us_p99": round(sch.tick_lateness_us.quantile(0.99), 2),
+            "lifecycle": self.lifecycle.state.value,
+            "stop": self.stop_result,
+            "stop_signal": self.stop_signal,
+            "tasks": tasks,
+            "faults": self.supervisor.as_dicts(),
+            "active_faults": self.supervisor.active_names(),
+            "actuators": actuators,
+            "counters": counters,
+        }
+
+

@@ -1,0 +1,47 @@
+"""Configuration values of the ports (the ``[hal.*]`` tables).
+
+Plain frozen dataclasses; ``metadata`` carries the allowed range, which the
+firmware's configuration loader checks (see ``firmware_py.config.schema``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True, slots=True)
+class CanPortConfig:
+    interface: str = field(default="socketcan", metadata={"doc": "python-can interface: socketcan, virtual, slcan, pcan, ..."})
+    channel: str = field(default="can0", metadata={"doc": "interface channel (can0, vcan0, /dev/ttyACM0@115200 ...)"})
+    bitrate: int = field(default=1_000_000, metadata={"min": 10_000, "max": 1_000_000, "doc": "bit/s (classic CAN)"})
+    receive_own_messages: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class SerialPortConfig:
+    port: str = field(default="/dev/ttyUSB0", metadata={"doc": "device path or pyserial URL"})
+    baud: int = field(default=9600, metadata={"min": 1200, "max": 4_000_000, "doc": "baud rate"})
+    timeout_s: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0, "doc": "read timeout; 0 = non-blocking"})
+
+
+@dataclass(frozen=True, slots=True)
+class PwmPortConfig:
+    chip: int = field(default=0, metadata={"min": 0, "max": 63, "doc": "/sys/class/pwm/pwmchipN"})
+    channel: int = field(default=0, metadata={"min": 0, "max": 63, "doc": "pwmN under the chip"})
+    sysfs_root: str = field(default="/sys/class/pwm", metadata={"doc": "root of the PWM sysfs tree"})
+
+
+@dataclass(frozen=True, slots=True)
+class AdcPortConfig:
+    device: int = field(default=0, metadata={"min": 0, "max": 63, "doc": "/sys/bus/iio/devices/iio:deviceN"})
+    channel: int = field(default=0, metadata={"min": 0, "max": 63, "doc": "in_voltageN_raw"})
+    sysfs_root: str = field(default="/sys/bus/iio/devices", metadata={"doc": "root of the IIO sysfs tree"})
+
+
+@dataclass(frozen=True, slots=True)
+class HalConfig:
+    """Named ports. Names are the profile's (``motor``, ``imu_peduncle``, ``servo``...)."""
+
+    can: dict[str, CanPortConfig] = field(default_factory=dict)
+    serial: dict[str, SerialPortConfig] = field(default_factory=dict)
+    pwm: dict[str, PwmPortConfig] = field(default_factory=dict)
+    adc: dict[str, AdcPortConfig] = field(default_factory=dict)

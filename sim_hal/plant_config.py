@@ -1,0 +1,20 @@
+"""The ``[plant]`` tables: the simulated hardware's "true" parameters.
+
+Kept apart from the firmware's nominal ones so that identification has
+something to find. Each plant model adds its section here.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from firmware_py.config.schema import load_section
+
+
+@dataclass(frozen=True, slots=True)
+class PlantConfig:
+    seed: int = field(default=1, metadata={"min": 0, "max": 2**31 - 1, "doc": "random seed of every noise source (same seed, same run)"})
+
+
+def load_plant_config(table: dict[str, Any]) -> PlantConfig:
+    return load_section(PlantConfig, table, "plant")

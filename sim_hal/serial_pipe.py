@@ -1,0 +1,159 @@
+"""Serial lines for the simulator: in-memory pipe pairs and real pty pairs.
+
+:class:`MemorySerial` is a pyserial ``SerialBase``: the firmware uses it exactly
+as a ``serial.Serial``. A pair is two ends of one null-modem cable; bytes are
+delivered at once, so lockstep runs are deterministic (a kernel pty delivers
+through a workqueue, at a time the simulation does not own). :class:`PtyPair`
+is the real thing, for tests across processes and for ``caudal sim``.
+"""
+from __future__ import annotations
+
+import os
+import termios
+import tty
+from collections import deque
+
+import serial
+from serial.serialutil import SerialBase, portNotOpenError
+
+
+class MemorySerial(SerialBase):
+    """One end of an in-memory cable; ``peer`` is the other end."""
+
+    def __init__(self, name: str, baudrate: int = 9600) -> None:
+        self._rx: deque[bytes] = deque()
+        self._rx_len = 0
+        self._rx_head = b""
+        self.peer: MemorySerial | None = None
+        self.unplugged = False
+        self.bytes_written = 0
+        self.bytes_dropped = 0
+        super().__init__(port=None, baudrate=baudrate, timeout=0)
+        self.name = name
+        self.is_open = True
+
+    # SerialBase hooks
+    def open(self) -> None:
+        self.is_open = True
+
+    def close(self) -> None:
+        self.is_open = False
+
+    def _reconfigure_port(self, force_update: bool = False) -> None:
+        pass
+
+    @property
+    def in_waiting(self) -> int:
+        if not self.is_open:
+            raise portNotOpenError
+        return self._rx_len
+
+    def _deliver(self, data: bytes) -> None:
+        self._rx.append(data)
+        self._rx_len += len(data)
+
+    def read(self, size: int = 1) -> bytes:
+        if not self.is_open:
+            raise portNotOpenError
+        if self.unplugged:
+            raise serial.SerialException(f"{self.name}: device disconnected")
+        out = bytearray()
+        while len(out) < size and self._rx:
+            chunk = self._rx.popleft()
+            need = size - len(out)
+            if len(chunk) > need:
+                self._rx.appendleft(chunk[need:])
+                chunk = chunk[:need]
+            out += chunk
+        self._rx_len -= len(out)
+        return bytes(out)
+
+    def read_all(self) -> bytes:
+        return self.read(self._rx_len)
+
+    def write(self, data: bytes | bytearray | memoryview) -> int:
+        if not self.is_open:
+            raise portNotOpenError
+        if self.unplugged:
+            raise serial.SerialException(f"{self.name}: device disconnected")
+        b = bytes(data)
+        self.bytes_written += len(b)
+        if self.peer is not None and self.peer.is_open and not self.peer.unplugged:
+            self.peer._deliver(b)
+        else:
+            self.bytes_dropped += len(b)
+        return len(b)
+
+    def flush(self) -> None:
+        pass
+
+    def reset_input_buffer(self) -> None:
+        self._rx.clear()
+        self._rx_len = 0
+
+    def reset_output_buffer(self) -> None:
+        pass
+
+
+def memory_pair(name: str, baudrate: int = 9600) -> tuple[MemorySerial, MemorySerial]:
+    """(device end, host end) of one cable."""
+    a = MemorySerial(f"{name}-device", baudrate)
+    b = MemorySerial(f"{name}-host", baudrate)
+    a.peer, b.peer = b, a
+    return a, b
+
+
+class PtyPair:
+    """A real pseudo-terminal: the device writes ``master_fd``; hosts open ``slave_path``.
+
+    The master is raw and non-blocking. ``link`` makes a stable symlink to the
+    slave (``/tmp/caudal/imu_peduncle``) so a configuration can name it.
+    """
+
+    def __init__(self, link: str | None = None) -> None:
+        self.master_fd, self.slave_fd = os.openpty()
+        tty.setraw(self.master_fd)
+        tty.setraw(self.slave_fd)
+        attrs = termios.tcgetattr(self.slave_fd)
+        attrs[3] &= ~termios.ECHO
+        termios.tcsetattr(self.slave_fd, termios.TCSANOW, attrs)
+        os.set_blocking(self.master_fd, False)
+        self.slave_path = os.ttyname(self.slave_fd)
+        self.link = link
+        if link is not None:
+            os.makedirs(os.path.dirname(link) or ".", exist_ok=True)
+            try:
+                os.unlink(link)
+            except FileNotFoundError:
+                pass
+            os.symlink(self.slave_path, link)
+
+    @property
+    def path(self) -> str:
+        return self.link or self.slave_path
+
+    def write(self, data: bytes) -> int:
+        """Write what the pty takes now (non-blocking); returns the count written."""
+        try:
+            return os.write(self.master_fd, data)
+        except BlockingIOError:
+            return 0
+
+    def read(self, size: int = 4096) -> bytes:
+        try:
+            return os.read(self.master_fd, size)
+        except (BlockingIOError, OSError):
+            return b""
+
+    def close(self) -> None:
+        for fd in (self.master_fd, self.slave_fd):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        if self.link is not None:
+            try:
+                if os.path.islink(self.link):
+                    os.unlink(self.link)
+            except OSError:
+                pass

@@ -1,0 +1,96 @@
+"""The simulated robot: ports backed by emulators, and the plant behind them.
+
+``SimWorld`` owns the clock (virtual in lockstep, monotonic in real time), a
+:class:`~hal.ports.Ports` the firmware opens as it would the real ones, and a
+list of devices (emulators and plant models) stepped to each tick's time
+*before* the firmware's tasks run: what the firmware writes in tick k is seen by
+the plant in tick k+1, as on the real robot.
+"""
+from __future__ import annotations
+
+import itertools
+import logging
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import can
+
+from hal.clock import MonotonicClock
+from hal.ports import Ports
+from firmware_py.config import RobotConfig
+from sim_hal.clock import VirtualClock
+from sim_hal.plant_config import PlantConfig, load_plant_config
+
+log = logging.getLogger(__name__)
+_ids = itertools.count(1)
+
+
+class SimDevice(Protocol):
+    name: str
+
+    def step(self, now_ns: int) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class SimWorld:
+    def __init__(self, config: RobotConfig, profile: str | None = None, realtime: bool = False,
+                 can_interface: str = "virtual", can_channel: str | None = None) -> None:
+        self.config = config
+        self.profile = profile or config.robot.profile
+        self.plant: PlantConfig = load_plant_config(config.plant)
+        self.clock: VirtualClock | MonotonicClock = (
+            MonotonicClock(spin_ns=config.scheduler.spin_us * 1000) if realtime else VirtualClock()
+        )
+        self.ports = Ports(self.clock)
+        self.devices: list[SimDevice] = []
+        self.can_interface = can_interface
+        self.can_channel = can_channel or f"caudal-sim-{next(_ids)}"
+        self.faults: list[Any] = []  # fault injections scheduled on this world
+        self._closers: list[Callable[[], None]] = []
+        _ROBOTS[self.profile](self)
+
+    # ---- building ------------------------------------------------------------
+    def open_can(self) -> can.BusABC:
+        """A new bus end on the world's CAN channel (firmware and emulators each get one)."""
+        return can.Bus(interface=self.can_interface, channel=self.can_channel)
+
+    def add_device(self, device: SimDevice) -> None:
+        self.devices.append(device)
+
+    def on_close(self, fn: Callable[[], None]) -> None:
+        self._closers.append(fn)
+
+    # ---- running -------------------------------------------------------------
+    def step(self, tick: int, now_ns: int) -> None:
+        for d in self.devices:
+            d.step(now_ns)
+
+    def device(self, name: str) -> SimDevice:
+        for d in self.devices:
+            if d.name == name:
+                return d
+        raise KeyError(f"no simulated device named {name!r}; have {[d.name for d in self.devices]}")
+
+    def close(self) -> None:
+        for d in reversed(self.devices):
+            try:
+                d.close()
+            except Exception as exc:  # noqa: BLE001 - close the rest
+                log.warning("closing simulated %s failed: %s", d.name, exc)
+        for fn in reversed(self._closers):
+            try:
+                fn()
+            except Exception as exc:  # noqa: BLE001
+                log.warning("closing failed: %s", exc)
+
+
+def _build_dolphin(world: SimWorld) -> None:
+    """The dolphin's simulated hardware (each device issue adds its part here)."""
+
+
+def _build_mfc_fish(world: SimWorld) -> None:
+    """The MFC fish's simulated hardware."""
+
+
+_ROBOTS: dict[str, Callable[[SimWorld], None]] = {"dolphin": _build_dolphin, "mfc-fish": _build_mfc_fish}

@@ -1,0 +1,74 @@
+"""``caudal``: the command line of the caudal firmware-in-the-loop stack.
+
+Each subcommand is a module ``tools.cmd_<name>`` with ``HELP``, ``DESCRIPTION``,
+``add_arguments(parser)`` and ``main(args) -> int``. Modules are imported only
+when their subcommand runs, so one broken tool never breaks the others.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+# name -> (module, one-line help). Keep in the order a new user needs them.
+SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "run": ("tools.cmd_run", "run the firmware (simulated robot by default)"),
+    "config": ("tools.cmd_config", "show, explain or check the configuration"),
+}
+
+EPILOG = """\
+examples:
+  caudal run                          the dolphin firmware on the simulated robot, 10 s, lockstep
+  caudal run --profile mfc-fish --duration 5 --json
+  caudal run --hal linux --config robot.toml --realtime
+  caudal config --dump                the effective configuration as TOML
+  caudal config --check robot.toml    validate a file, say what is wrong
+
+'caudal COMMAND --help' explains each command."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="caudal",
+        description="Firmware-in-the-loop for bio-inspired swimming robots: the dolphin tail "
+        "(CPG -> tendon kinematics -> CAN motor + PWM servo) and the MFC fish "
+        "(piezo bimorphs on high-voltage amplifiers), on real or simulated hardware.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (_, help_) in SUBCOMMANDS.items():
+        sub.add_parser(name, help=help_, add_help=False)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    top = build_parser()
+    # split global options from the subcommand's
+    args, rest = top.parse_known_args(argv)
+    if args.command is None:
+        top.print_help()
+        return 2
+    module_name, help_ = SUBCOMMANDS[args.command]
+    mod = importlib.import_module(module_name)
+    sub = argparse.ArgumentParser(
+        prog=f"caudal {args.command}", description=getattr(mod, "DESCRIPTION", help_),
+        epilog=getattr(mod, "EPILOG", None), formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    mod.add_arguments(sub)
+    sub_args = sub.parse_args(rest)
+    sub_args.verbose = args.verbose + getattr(sub_args, "verbose", 0)
+    level = logging.WARNING - 10 * min(sub_args.verbose, 2)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    try:
+        return int(mod.main(sub_args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,46 @@
+"""caudal config: the effective configuration, checked and explained."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from firmware_py.config import ConfigError, RobotConfig, dump_config, field_docs, load_config
+from firmware_py.config.schema import to_table
+from firmware_py.profiles import PROFILE_NAMES
+from sim_hal.plant_config import PlantConfig, load_plant_config
+
+HELP = "show, explain or check the configuration"
+DESCRIPTION = """\
+The configuration is one TOML file; every key has a default (the seeds'
+tables) and an allowed range. 'caudal config --dump' prints the effective
+configuration (defaults overlaid by --config FILE), a good start for your own
+file; --check validates a file and names the first wrong key; --explain lists
+every key with what it allows."""
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE", help="TOML file to overlay on the defaults")
+    p.add_argument("--profile", choices=PROFILE_NAMES, default=None)
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--dump", action="store_true", help="print the effective configuration as TOML (default)")
+    g.add_argument("--check", metavar="FILE", help="validate FILE; exit 0 when valid, 2 with the reason otherwise")
+    g.add_argument("--explain", action="store_true", help="list every key, what it allows and what it does")
+
+
+def main(args: argparse.Namespace) -> int:
+    path = args.check or args.config
+    try:
+        cfg = load_config(path, profile=args.profile)
+        plant = load_plant_config(cfg.plant)
+    except ConfigError as exc:
+        print(f"caudal config: {exc}", file=sys.stderr)
+        return 2
+    if args.check:
+        print(f"{args.check}: valid ({cfg.robot.profile} profile)")
+        return 0
+    if args.explain:
+        for key, allowed, doc in field_docs(RobotConfig) + field_docs(PlantConfig, "plant"):
+            print(f"{key:<44} {allowed:<36} {doc}")
+        return 0
+    sys.stdout.write(dump_config(cfg, extra={"plant": to_table(plant)}))
+    return 0

@@ -1,0 +1,116 @@
+"""caudal run: the firmware on the simulated robot (default) or the real ports."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import logging
+import sys
+from typing import Any
+
+from firmware_py.config import ConfigError, load_config
+from firmware_py.profiles import PROFILE_NAMES
+from hal.errors import HalError
+from tools.progress import Progress
+from tools.run_extensions import EXTENSIONS
+from tools.runner import open_session
+from tools.summary import format_summary
+
+log = logging.getLogger(__name__)
+
+HELP = "run the firmware (simulated robot by default)"
+DESCRIPTION = """\
+Run a robot's firmware: its task table under one scheduler.
+
+On the simulated HAL (--hal sim, the default) the ports are backed by emulators
+and plant models, and time is lockstep: the scheduler owns the clock, so a run
+goes faster than real time and repeats bit for bit. --realtime paces it to the
+wall clock instead. On the real ports (--hal linux --config FILE) it runs in
+real time against the devices the configuration names.
+
+SIGINT (Ctrl-C) and SIGTERM stop it safely: every actuator is brought to its
+safe state (motor off, amplifiers ramped down) before the process exits."""
+EPILOG = """\
+examples:
+  caudal run                                 10 s of the dolphin, lockstep
+  caudal run --duration 60 --json > run.json
+  caudal run --profile mfc-fish --realtime --duration 5
+  caudal run --hal linux --config /etc/caudal/dolphin.toml"""
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", choices=PROFILE_NAMES, default=None,
+                   help="robot profile (default: the configuration's robot.profile, 'dolphin')")
+    p.add_argument("--hal", choices=("sim", "linux"), default="sim", help="simulated ports (default) or the real ones")
+    p.add_argument("--config", metavar="FILE", default=None, help="TOML configuration (see 'caudal config --dump')")
+    p.add_argument("--duration", metavar="S", type=float, default=10.0,
+                   help="seconds of (simulated or real) time to run; 0 = until Ctrl-C (default 10)")
+    p.add_argument("--realtime", action="store_true", help="pace the simulation to the wall clock")
+    p.add_argument("--json", action="store_true", help="print exactly one JSON object (the run summary) on stdout")
+    p.add_argument("--no-progress", action="store_true", help="no live status line")
+    for name in EXTENSIONS:
+        importlib.import_module(name).add_arguments(p)
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.hal == "linux" and args.config is None:
+        print("caudal run: --hal linux needs --config FILE naming the real ports "
+              "(start from 'caudal config --dump' or docs/deploy.md)", file=sys.stderr)
+        return 2
+    if args.duration < 0:
+        print(f"caudal run: --duration must be >= 0, got {args.duration}", file=sys.stderr)
+        return 2
+    try:
+        cfg = load_config(args.config, profile=args.profile)
+    except ConfigError as exc:
+        print(f"caudal run: invalid configuration: {exc}", file=sys.stderr)
+        return 2
+    try:
+        session = open_session(cfg, hal=args.hal, realtime=args.realtime or args.hal == "linux")
+    except (HalError, ConfigError) as exc:
+        print(f"caudal run: {exc}", file=sys.stderr)
+        return 1
+    fw = session.firmware
+    attached: list[tuple[str, Any]] = []
+    result: dict[str, Any] = {}
+    try:
+        for name in EXTENSIONS:
+            mod = importlib.import_module(name)
+            obj = mod.attach(args, session)
+            if obj is not None:
+                attached.append((getattr(mod, "KEY", name.rsplit(".", 1)[-1]), obj))
+        duration = None if args.duration == 0 else args.duration
+        status = lambda: f"faults {len(fw.supervisor.faults)}"  # noqa: E731
+        progress = Progress(duration, status, enabled=None if not args.no_progress else False)
+        with fw.signals_stop():
+            try:
+                fw.run(duration, on_progress=progress)
+            finally:
+                progress.done()
+                reason = fw.stop_signal or (fw.supervisor.stop_request.reason if fw.supervisor.stop_request else "end of run")
+                fw.safe_stop(reason)
+        result = fw.summary()
+    finally:
+        for key, obj in attached:
+            if hasattr(obj, "summary"):
+                result[key] = obj.summary()
+            if hasattr(obj, "close"):
+                obj.close()
+        session.close()
+    result["hal"] = args.hal
+    result["realtime"] = session.realtime
+    if session.realtime_setup is not None:
+        result["realtime_setup"] = session.realtime_setup.message
+    if args.json:
+        json.dump(result, sys.stdout, default=_jsonable)
+        sys.stdout.write("\n")
+    else:
+        print(format_summary(result))
+    crashed = any(f["name"].startswith("task-crash") for f in result.get("faults", []))
+    return 1 if crashed else 0
+
+
+def _jsonable(o: Any) -> Any:
+    if hasattr(o, "__dict__"):
+        return vars(o)
+    return str(o)
