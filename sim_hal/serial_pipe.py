@@ -14,7 +14,7 @@ import tty
 from collections import deque
 
 import serial
-from serial.serialutil import SerialBase, portNotOpenError
+from serial.serialutil import PortNotOpenError, SerialBase
 
 
 class MemorySerial(SerialBase):
@@ -45,7 +45,7 @@ class MemorySerial(SerialBase):
     @property
     def in_waiting(self) -> int:
         if not self.is_open:
-            raise portNotOpenError
+            raise PortNotOpenError()
         return self._rx_len
 
     def _deliver(self, data: bytes) -> None:
@@ -54,7 +54,7 @@ class MemorySerial(SerialBase):
 
     def read(self, size: int = 1) -> bytes:
         if not self.is_open:
-            raise portNotOpenError
+            raise PortNotOpenError()
         if self.unplugged:
             raise serial.SerialException(f"{self.name}: device disconnected")
         out = bytearray()
@@ -73,7 +73,7 @@ class MemorySerial(SerialBase):
 
     def write(self, data: bytes | bytearray | memoryview) -> int:
         if not self.is_open:
-            raise portNotOpenError
+            raise PortNotOpenError()
         if self.unplugged:
             raise serial.SerialException(f"{self.name}: device disconnected")
         b = bytes(data)
