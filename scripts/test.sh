@@ -1,19 +1,15 @@
 #!/usr/bin/env bash
-# Set up a virtual environment (once) and run the whole test suite.
-# Usage: scripts/test.sh [pytest args...]
+# Set up .venv with the test extra (once) and run the whole test suite.
+# Usage: scripts/test.sh [pytest args...]     e.g. scripts/test.sh -k "vcan or socketcan"
 set -euo pipefail
 cd "$(dirname "$0")/.."
-VENV=${CAUDAL_VENV:-.venv}
-if [[ ! -x $VENV/bin/python ]]; then
-  python3 -m venv "$VENV"
-fi
-"$VENV/bin/python" -m pip install -q --disable-pip-version-check -e ".[test]"
+scripts/setup.sh test
 set +e
-"$VENV/bin/python" -m pytest "$@"
+"${CAUDAL_VENV:-.venv}/bin/python" -m pytest "$@"
 rc=$?
 set -e
 case $rc in
   0) echo "tests: all passed" ;;
-  5) echo "tests: pytest collected no tests - that is a failure here"; exit 1 ;;
-  *) echo "tests: pytest exited $rc"; exit "$rc" ;;
+  5) echo "tests: pytest collected no tests - that is a failure here" >&2; exit 1 ;;
+  *) echo "tests: pytest exited $rc" >&2; exit "$rc" ;;
 esac
