@@ -67,3 +67,23 @@ def test_config_dump_check_explain(caudal, tmp_path):
     assert p.returncode == 2 and "scheduler.base_tick_hz" in p.stderr
     exp = run(caudal, "config", "--explain").stdout
     assert "scheduler.base_tick_hz" in exp and "plant.seed" in exp
+
+
+def test_realtime_sim_is_paced_by_the_wall_clock(caudal):
+    s = json.loads(run(caudal, "run", "--realtime", "--duration", "1", "--json").stdout)
+    assert s["realtime"] is True and s["sim_time_s"] == 1.0
+    # pacing, not speed: a real-time run can never finish before its simulated time
+    assert s["wall_time_s"] >= 0.99
+    assert "tick_late_us_p50" in s and "skipped_ticks" in s
+
+
+def test_progress_is_shown_on_a_terminal(caudal):
+    import pexpect
+
+    child = pexpect.spawn(caudal[0], [*caudal[1:], "run", "--realtime", "--duration", "2"], timeout=60,
+                          encoding="utf-8")
+    child.expect(r"\d+%")  # the live status line
+    child.expect("ticks at 1000 Hz")
+    child.expect(pexpect.EOF)
+    child.close()
+    assert child.exitstatus == 0
