@@ -15,7 +15,7 @@ from types import FrameType
 from typing import Any
 
 from hal.ports import Ports
-from firmware_py.config import RobotConfig
+from firmware_py.config import ConfigError, RobotConfig
 from firmware_py.lifecycle import Lifecycle, State
 from firmware_py.profiles import BuildContext, builder
 from firmware_py.scheduler import Scheduler
@@ -37,6 +37,10 @@ class Firmware:
         self.stop_result: dict[str, Any] | None = None
         ctx = BuildContext(config, ports, self.topics, self.supervisor, self.lifecycle)
         self.parts = builder(self.profile)(ctx)
+        names = [t.name for t in self.parts.tasks]
+        for key in config.tasks:
+            if key not in names:
+                raise ConfigError("tasks", key, f"a task of the {self.profile} profile: {', '.join(names)}")
         sc = config.scheduler
         self.scheduler = Scheduler(
             ports.clock, self.parts.tasks, base_tick_hz=sc.base_tick_hz,

@@ -95,3 +95,18 @@ def test_dump_is_valid_toml_with_every_section():
     t = tomllib.loads(dump_config(RobotConfig()))
     for section in ("robot", "scheduler", "supervisor", "hal"):
         assert section in t
+
+
+def test_task_overrides_change_the_table_and_unknown_tasks_are_refused():
+    from tools.runner import open_session
+
+    cfg = parse_config({"tasks": {"supervisor": {"period_ms": 20, "priority": 3, "budget_us": 50}}})
+    s = open_session(cfg, hal="sim")
+    try:
+        spec = next(t for t in s.firmware.scheduler.tasks if t.name == "supervisor")
+        assert (spec.period_s, spec.priority, spec.budget_us) == (0.02, 3, 50)
+    finally:
+        s.close()
+    with pytest.raises(ConfigError, match="a task of the dolphin profile") as ei:
+        open_session(parse_config({"tasks": {"supervisr": {"period_ms": 20}}}), hal="sim")
+    assert ei.value.value == "supervisr"
