@@ -1,0 +1,125 @@
+"""AMD2012-CE3 high-voltage amplifier: volts <-> PWM pulse, and its configuration.
+
+The amplifier's output follows the width of a PWM pulse (1-2 ms in a 5 ms
+period, 3.3 V logic). The map is a calibration table of (pulse_us, volts)
+points, piecewise linear between them; SPEC §6 decides the default: linear,
+1.000 ms -> -500 V, 2.000 ms -> +1500 V (2 V per µs, 0 V at 1.250 ms).
+
+The MFC P1 actuators it drives are destroyed outside -500 V ... +1500 V
+(the dielectric depolarises or breaks down): those are :data:`HARD_MIN_VOLTS`
+and :data:`HARD_MAX_VOLTS`, physical limits and therefore constants. The
+configured envelope must lie inside them; a configuration that says otherwise
+is refused. This module only encodes; :mod:`drivers.interlock` is the one path
+through which a pulse reaches an amplifier.
+"""
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass, field
+
+from drivers.f28069_epwm import DEFAULT_SYSCLK_HZ, EpwmError, choose_timing
+
+HARD_MIN_VOLTS = -500.0
+HARD_MAX_VOLTS = 1500.0
+
+
+class AmplifierConfigError(ValueError):
+    """An amplifier configuration that could put the MFCs at risk or cannot be encoded."""
+
+
+@dataclass(frozen=True, slots=True)
+class AmplifierConfig:
+    """``[amplifier]``: the four AMD2012 channels (same settings for each)."""
+
+    period_us: float = field(default=5000.0, metadata={"min": 2500.0, "max": 20000.0, "unit": "us", "doc": "PWM period the amplifier expects (AMD2012: 5 ms)"})
+    calibration: tuple[tuple[float, float], ...] = field(
+        default=((1000.0, -500.0), (2000.0, 1500.0)),
+        metadata={"doc": "[[pulse_us, volts], ...] points of the amplifier's map, both strictly increasing; linear between points"})
+    min_volts: float = field(default=-500.0, metadata={"min": HARD_MIN_VOLTS, "max": HARD_MAX_VOLTS, "unit": "V", "doc": "lowest voltage the interlock lets through (MFC P1 limit: -500 V)"})
+    max_volts: float = field(default=1500.0, metadata={"min": HARD_MIN_VOLTS, "max": HARD_MAX_VOLTS, "unit": "V", "doc": "highest voltage the interlock lets through (MFC P1 limit: +1500 V)"})
+    slew_v_per_s: float = field(default=50_000.0, metadata={"min": 100.0, "max": 1_000_000.0, "unit": "V/s", "doc": "fastest voltage change the interlock lets through"})
+    safe_volts: float = field(default=0.0, metadata={"min": HARD_MIN_VOLTS, "max": HARD_MAX_VOLTS, "unit": "V", "doc": "level held when disarmed or stopped (inside the envelope)"})
+    epwm_sysclk_hz: int = field(default=DEFAULT_SYSCLK_HZ, metadata={"min": 1_000_000, "max": 200_000_000, "unit": "Hz", "doc": "F28069 SYSCLKOUT; pulses are quantised to its ePWM time base"})
+    stale_command_ms: float = field(default=50.0, metadata={"min": 1.0, "max": 10_000.0, "unit": "ms", "doc": "a drive command older than this disarms the channels (ramp to the safe level)"})
+
+    def __post_init__(self) -> None:
+        for name in ("period_us", "min_volts", "max_volts", "slew_v_per_s", "safe_volts", "stale_command_ms"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise AmplifierConfigError(f"amplifier.{name} must be a finite number, got {v!r}")
+        if not (HARD_MIN_VOLTS <= self.min_volts < self.max_volts <= HARD_MAX_VOLTS):
+            raise AmplifierConfigError(
+                f"amplifier envelope {self.min_volts}..{self.max_volts} V is not allowed: it must satisfy "
+                f"{HARD_MIN_VOLTS:g} <= min_volts < max_volts <= {HARD_MAX_VOLTS:g} V (MFC P1 limits)")
+        if not self.min_volts <= self.safe_volts <= self.max_volts:
+            raise AmplifierConfigError(
+                f"amplifier.safe_volts {self.safe_volts} V is outside the envelope "
+                f"{self.min_volts}..{self.max_volts} V; put the safe level inside it")
+        if not self.slew_v_per_s > 0:
+            raise AmplifierConfigError(f"amplifier.slew_v_per_s must be > 0, got {self.slew_v_per_s}")
+        cal = Calibration(self.calibration)  # validates the table
+        if not self.max_volts <= cal.volts[-1] or not cal.volts[0] <= self.min_volts:
+            raise AmplifierConfigError(
+                f"amplifier.calibration covers {cal.volts[0]}..{cal.volts[-1]} V, not the whole envelope "
+                f"{self.min_volts}..{self.max_volts} V; extend the table or narrow the envelope")
+        if not cal.pulses_us[-1] < self.period_us:
+            raise AmplifierConfigError(
+                f"amplifier.calibration reaches {cal.pulses_us[-1]} us, not shorter than the "
+                f"{self.period_us} us period; fix the table or the period")
+        try:
+            choose_timing(self.period_ns, self.epwm_sysclk_hz)
+        except EpwmError as exc:
+            raise AmplifierConfigError(f"amplifier.period_us: {exc}") from exc
+
+    @property
+    def period_ns(self) -> int:
+        return round(self.period_us * 1000)
+
+
+class Calibration:
+    """Piecewise-linear (pulse_us, volts) table, strictly increasing in both."""
+
+    __slots__ = ("pulses_us", "volts")
+
+    def __init__(self, points: tuple[tuple[float, float], ...]) -> None:
+        pts = tuple(points)
+        if len(pts) < 2:
+            raise AmplifierConfigError(f"amplifier.calibration needs at least 2 [pulse_us, volts] points, got {len(pts)}")
+        for i, p in enumerate(pts):
+            if len(p) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in p):
+                raise AmplifierConfigError(f"amplifier.calibration[{i}] = {p!r}: each point is [pulse_us, volts], finite numbers")
+        self.pulses_us = tuple(float(p[0]) for p in pts)
+        self.volts = tuple(float(p[1]) for p in pts)
+        if self.pulses_us[0] <= 0:
+            raise AmplifierConfigError(f"amplifier.calibration pulses must be > 0 us, got {self.pulses_us[0]}")
+        for i in range(1, len(pts)):
+            if not (self.pulses_us[i] > self.pulses_us[i - 1] and self.volts[i] > self.volts[i - 1]):
+                raise AmplifierConfigError(
+                    f"amplifier.calibration must be strictly increasing in pulse and in volts; "
+                    f"points {i - 1} and {i} are {pts[i - 1]!r}, {pts[i]!r}")
+
+    def volts_to_pulse_us(self, volts: float) -> float:
+        """Pulse for ``volts``; the table's ends extend flat (clamped), never extrapolated."""
+        v, p = self.volts, self.pulses_us
+        if not volts > v[0]:  # also NaN -> the lowest point; callers reject NaN before this
+            return p[0]
+        if volts >= v[-1]:
+            return p[-1]
+        i = bisect.bisect_right(v, volts)
+        f = (volts - v[i - 1]) / (v[i] - v[i - 1])
+        return p[i - 1] + f * (p[i] - p[i - 1])
+
+    def pulse_us_to_volts(self, pulse_us: float) -> float:
+        """Voltage that a pulse of ``pulse_us`` commands (flat beyond the table's ends)."""
+        v, p = self.volts, self.pulses_us
+        if not pulse_us > p[0]:
+            return v[0]
+        if pulse_us >= p[-1]:
+            return v[-1]
+        i = bisect.bisect_right(p, pulse_us)
+        f = (pulse_us - p[i - 1]) / (p[i] - p[i - 1])
+        return v[i - 1] + f * (v[i] - v[i - 1])
+
+    def pulse_ns_to_volts(self, pulse_ns: int) -> float:
+        return self.pulse_us_to_volts(pulse_ns / 1000.0)

@@ -1,0 +1,312 @@
+"""The high-voltage interlock: the one path from a voltage request to an amplifier's PWM port.
+
+Every pulse an AMD2012 channel receives is written here, by :meth:`AmpInterlock.update`,
+after every other computation. Whatever the request (a number, NaN, infinity,
+``None``, a burst of calls in the same instant), the pulse written
+
+* encodes (through the calibration table) a voltage inside the configured
+  envelope, which lies inside the MFC P1 limits -500 ... +1500 V;
+* differs from the previous pulse by at most ``slew_v_per_s * min(dt, period)``
+  volts, where ``dt`` is the time since the previous *change* of the output
+  (the amplifier sees one pulse per period, so a change is never steeper than
+  the slew limit over one period, and never more than the limit over a gap);
+* lies on the F28069 ePWM grid (a whole CMPA count), as the real controller
+  would produce it, written as the nearest integer ns.
+
+Time comes from the HAL clock, not from the caller. Disarmed (or given
+``None``, or a non-finite request) the target is the safe level: the output
+ramps there at the slew limit and holds it. A write the port refuses latches a
+fault and disarms; the interlock then refuses to arm until :meth:`reset_fault`,
+and keeps ramping from the last pulse known to be on the port. Nothing here
+raises out of :meth:`update`: the caller's crash cannot stop the ramp.
+
+A final gate re-checks each pulse from scratch (period, envelope, hard limits,
+step) right before the port write and refuses to write one that fails; by
+construction it never trips, and ``gate_refusals`` counts if it ever does.
+"""
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from drivers.amd2012 import HARD_MAX_VOLTS, HARD_MIN_VOLTS, AmplifierConfig, AmplifierConfigError, Calibration
+from drivers.f28069_epwm import EpwmTiming, choose_timing
+from hal.clock import Clock
+from hal.pwm import PwmOutput
+
+log = logging.getLogger(__name__)
+
+_COUNTERS = ("updates", "writes", "clamped", "slew_limited", "nonfinite", "write_errors",
+             "gate_refusals", "clock_backwards", "disarms", "arm_refused")
+
+
+@dataclass(frozen=True, slots=True)
+class AmpChannelOutput:
+    """What one update put on the channel."""
+
+    channel: str
+    volts_requested: float | None
+    volts_applied: float
+    pulse_ns: int
+    cmpa: int
+    tbprd: int
+    armed: bool
+    clamped: bool
+    slew_limited: bool
+    at_safe_level: bool
+    fault: str | None
+
+    @property
+    def pulse_us(self) -> float:
+        return self.pulse_ns / 1000.0
+
+
+class AmpInterlock:
+    """One amplifier channel behind its interlock. Starts disarmed."""
+
+    def __init__(self, channel: str, port: PwmOutput, cfg: AmplifierConfig, clock: Clock) -> None:
+        if not isinstance(cfg, AmplifierConfig):
+            raise AmplifierConfigError(f"amplifier channel {channel}: expected an AmplifierConfig, got {type(cfg).__name__}")
+        cfg.__post_init__()  # re-validate: a mutated config must not slip through
+        self.channel = channel
+        self.port = port
+        self.cfg = cfg
+        self.clock = clock
+        self.cal = Calibration(cfg.calibration)
+        self.timing: EpwmTiming = choose_timing(cfg.period_ns, cfg.epwm_sysclk_hz)
+        self.period_ns = cfg.period_ns
+        self._vmin = max(cfg.min_volts, HARD_MIN_VOLTS)
+        self._vmax = min(cfg.max_volts, HARD_MAX_VOLTS)
+        self._slew_per_ns = cfg.slew_v_per_s / 1e9
+        self._lo, self._hi = self._envelope_counts()
+        self.safe_count = self._nearest_count(cfg.safe_volts)
+        self.armed = False
+        self.fault: str | None = None
+        self.counts: dict[str, int] = {k: 0 for k in _COUNTERS}
+        self._count: int | None = None  # CMPA on the port; None before the first write
+        self._volts = 0.0
+        self._t_change_ns = 0
+        self._adopt_port_state()
+
+    # ---- derived limits ------------------------------------------------------
+    def volts_of_count(self, count: int) -> float:
+        """The voltage a CMPA count encodes, through the integer-ns pulse a port is given."""
+        return self.cal.pulse_ns_to_volts(self.timing.counts_to_int_ns(count))
+
+    def _envelope_counts(self) -> tuple[int, int]:
+        t = self.timing
+        ns_lo = math.ceil(self.cal.pulses_us[0] * 1000)
+        ns_hi = math.floor(self.cal.pulses_us[-1] * 1000)
+        c_lo = t.ns_to_counts_floor(ns_lo)
+        while t.counts_to_int_ns(c_lo) < ns_lo:
+            c_lo += 1
+        c_hi = min(t.ns_to_counts_floor(ns_hi) + 1, t.tbprd)
+        while c_hi > 0 and t.counts_to_int_ns(c_hi) > ns_hi:
+            c_hi -= 1
+        lo = self._search(c_lo, c_hi, lambda c: self.volts_of_count(c) >= self._vmin)
+        hi = self._search(c_lo, c_hi, lambda c: self.volts_of_count(c) > self._vmax) - 1
+        if lo > hi or lo < c_lo or hi > c_hi:
+            raise AmplifierConfigError(
+                f"amplifier channel {self.channel}: the envelope {self._vmin}..{self._vmax} V contains no "
+                f"ePWM step of the calibration table; widen the envelope")
+        return lo, hi
+
+    @staticmethod
+    def _search(lo: int, hi: int, pred: Any) -> int:
+        """Smallest c in lo..hi+1 with pred(c) true (pred monotone)."""
+        a, b = lo, hi + 1
+        while a < b:
+            m = (a + b) // 2
+            if pred(m):
+                b = m
+            else:
+                a = m + 1
+        return a
+
+    def _nearest_count(self, volts: float) -> int:
+        ns = round(self.cal.volts_to_pulse_us(volts) * 1000)
+        c = self.timing.ns_to_counts_nearest(ns)
+        return min(max(c, self._lo), self._hi)
+
+    def _adopt_port_state(self) -> None:
+        """A channel already driven (a restart after a crash) ramps from where it is."""
+        try:
+            if self.port.enabled and self.port.period_ns == self.period_ns and self.port.pulse_ns > 0:
+                c = self.timing.ns_to_counts_nearest(int(self.port.pulse_ns))
+                c = min(max(c, self._lo), self._hi)
+                self._count = c
+                self._volts = self.volts_of_count(c)
+                self._t_change_ns = self.clock.now_ns()
+                log.warning("amplifier %s was already driven (%d ns); ramping from %.1f V",
+                            self.channel, self.port.pulse_ns, self._volts)
+        except Exception as exc:  # noqa: BLE001 - an unreadable port starts as unknown (safe level first)
+            log.warning("amplifier %s: cannot read the port's state (%s)", self.channel, exc)
+
+    # ---- arming --------------------------------------------------------------
+    def arm(self) -> bool:
+        """Allow requests through. Refused (False) while a fault is latched."""
+        if self.fault is not None:
+            self.counts["arm_refused"] += 1
+            return False
+        self.armed = True
+        return True
+
+    def disarm(self, reason: str = "") -> None:
+        """Ramp to the safe level at the slew limit and hold it (from the next update)."""
+        if self.armed:
+            self.counts["disarms"] += 1
+            log.info("amplifier %s disarmed%s", self.channel, f": {reason}" if reason else "")
+        self.armed = False
+
+    def reset_fault(self) -> None:
+        self.fault = None
+
+    @property
+    def volts_applied(self) -> float:
+        return self._volts if self._count is not None else float("nan")
+
+    @property
+    def cmpa(self) -> int | None:
+        return self._count
+
+    @property
+    def at_safe_level(self) -> bool:
+        return self._count == self.safe_count and self._port_ok()
+
+    def _port_ok(self) -> bool:
+        try:
+            return bool(self.port.enabled) and self.port.pulse_ns == self.timing.counts_to_int_ns(self.safe_count)
+        except Exception:  # noqa: BLE001 - a port that cannot answer is not known safe
+            return False
+
+    # ---- the one path to the port --------------------------------------------
+    def update(self, volts: float | None) -> AmpChannelOutput:
+        """Move the channel toward ``volts`` (``None``: the safe level) within every limit."""
+        try:
+            return self._update(volts)
+        except Exception as exc:  # noqa: BLE001 - the interlock never lets a crash through
+            self.counts["write_errors"] += 1
+            self._latch(f"interlock error: {type(exc).__name__}: {exc}")
+            return self._output(_as_request(volts), False, False)
+
+    def _latch(self, why: str) -> None:
+        if self.fault is None:
+            log.error("amplifier %s: %s; disarmed until the fault is reset", self.channel, why)
+            self.fault = why
+        self.armed = False
+
+    def _target(self, volts: float | None) -> tuple[int, bool]:
+        if not self.armed or volts is None:
+            return self.safe_count, False
+        if isinstance(volts, bool) or not isinstance(volts, (int, float)) or not math.isfinite(volts):
+            self.counts["nonfinite"] += 1
+            return self.safe_count, False
+        clamped = not self._vmin <= volts <= self._vmax
+        if clamped:
+            self.counts["clamped"] += 1
+        v = min(max(float(volts), self._vmin), self._vmax)
+        return self._nearest_count(v), clamped
+
+    def _step(self, cur: int, target: int, budget_v: float) -> int:
+        """The count nearest ``target`` whose voltage is within ``budget_v`` of ``cur``'s."""
+        if target == cur:
+            return cur
+        v0 = self._volts
+        up = target > cur
+        limit = v0 + budget_v if up else v0 - budget_v
+        if (self.volts_of_count(target) <= limit) if up else (self.volts_of_count(target) >= limit):
+            return target
+        est = self._nearest_count(limit)
+        if up:
+            c = min(max(est, cur), target)
+            while c > cur and self.volts_of_count(c) > limit:
+                c -= 1
+            while c < target and self.volts_of_count(c + 1) <= limit:
+                c += 1
+        else:
+            c = max(min(est, cur), target)
+            while c < cur and self.volts_of_count(c) < limit:
+                c += 1
+            while c > target and self.volts_of_count(c - 1) >= limit:
+                c -= 1
+        return c
+
+    def _update(self, volts: float | None) -> AmpChannelOutput:
+        self.counts["updates"] += 1
+        now = self.clock.now_ns()
+        target, clamped = self._target(volts)
+        first = self._count is None
+        if first:  # an undriven amplifier is taken to be at rest: its first pulse is the safe level
+            new, budget = self.safe_count, math.inf
+        else:
+            dt = now - self._t_change_ns
+            if dt < 0:
+                self.counts["clock_backwards"] += 1
+                dt = 0
+            budget = self._slew_per_ns * min(dt, self.period_ns)
+            new = self._step(self._count, target, budget)  # type: ignore[arg-type]
+        slew_limited = new != target
+        if slew_limited and not first:
+            self.counts["slew_limited"] += 1
+        if first or new != self._count:
+            self._write(new, budget, first)
+        return self._output(_as_request(volts), clamped, slew_limited)
+
+    def _gate(self, count: int, pulse_ns: int, volts: float, budget: float) -> str | None:
+        if not (isinstance(pulse_ns, int) and 0 <= pulse_ns < self.period_ns):
+            return f"pulse {pulse_ns} ns outside 0..{self.period_ns} ns"
+        if not (self._lo <= count <= self._hi):
+            return f"CMPA {count} outside the envelope counts {self._lo}..{self._hi}"
+        if not (self._vmin <= volts <= self._vmax and HARD_MIN_VOLTS <= volts <= HARD_MAX_VOLTS):
+            return f"{volts:.3f} V outside the envelope {self._vmin}..{self._vmax} V"
+        if self._count is not None and not abs(volts - self._volts) <= budget + 1e-9:
+            return f"step of {volts - self._volts:.3f} V exceeds the slew budget {budget:.3f} V"
+        return None
+
+    def _write(self, count: int, budget: float, first: bool) -> None:
+        pulse_ns = self.timing.counts_to_int_ns(count)
+        volts = self.cal.pulse_ns_to_volts(pulse_ns)
+        refused = self._gate(count, pulse_ns, volts, budget)
+        if refused is not None:
+            self.counts["gate_refusals"] += 1
+            self._latch(f"final gate refused a pulse: {refused}")
+            return
+        try:
+            if first:
+                if self.port.period_ns != self.period_ns:
+                    self.port.set_period_ns(self.period_ns)
+                self.port.write_pulse_ns(pulse_ns)
+                if not self.port.enabled:
+                    self.port.enable(True)
+            else:
+                self.port.write_pulse_ns(pulse_ns)
+        except Exception as exc:  # noqa: BLE001 - any failed write: the output is the last known one
+            self.counts["write_errors"] += 1
+            self._latch(f"PWM write failed ({type(exc).__name__}: {exc})")
+            return
+        self.counts["writes"] += 1
+        self._count = count
+        self._volts = volts
+        self._t_change_ns = self.clock.now_ns()
+
+    def _output(self, requested: float | None, clamped: bool, slew_limited: bool) -> AmpChannelOutput:
+        c = self._count if self._count is not None else self.safe_count
+        return AmpChannelOutput(
+            channel=self.channel, volts_requested=requested, volts_applied=self.volts_applied,
+            pulse_ns=self.timing.counts_to_int_ns(c) if self._count is not None else 0,
+            cmpa=c if self._count is not None else 0, tbprd=self.timing.tbprd, armed=self.armed,
+            clamped=clamped, slew_limited=slew_limited, at_safe_level=self.at_safe_level, fault=self.fault,
+        )
+
+    def counters(self) -> dict[str, int]:
+        return dict(self.counts)
+
+
+def _as_request(volts: object) -> float | None:
+    if volts is None:
+        return None
+    if isinstance(volts, (int, float)) and not isinstance(volts, bool):
+        return float(volts)
+    return float("nan")
