@@ -18,6 +18,7 @@ import tomli_w
 from hal.config import HalConfig
 from firmware_py.config.schema import ConfigError, field_docs, load_section, to_table
 from firmware_py.config.sections import RobotSection, SchedulerConfig, SupervisorConfig, TaskOverride
+from firmware_py.config.link import MavlinkConfig
 
 __all__ = ["ConfigError", "RobotConfig", "dump_config", "field_docs", "load_config", "parse_config"]
 
@@ -29,6 +30,7 @@ class RobotConfig:
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
     tasks: dict[str, TaskOverride] = field(default_factory=dict)
     hal: HalConfig = field(default_factory=HalConfig)
+    mavlink: MavlinkConfig = field(default_factory=MavlinkConfig)
     # [plant.*] belongs to the simulated hardware; sim_hal validates it.
     plant: dict[str, Any] = field(default_factory=dict)
 
