@@ -1,0 +1,66 @@
+"""Configuration sections of the PWM actuators and the MFC fish.
+
+``[servo]`` (HS-7940TN, :mod:`drivers.servo_hs7940`) and ``[amplifier]``
+(AMD2012 behind the interlock, :mod:`drivers.amd2012`) are declared next to
+their drivers and re-exported here; ``[mfc]`` (the drive signals, seed 001
+eqs. 3-4) and ``[strain]`` (the gauges and the spine, eqs. 5-12) belong to the
+firmware's models and tasks.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from drivers.amd2012 import HARD_MAX_VOLTS, HARD_MIN_VOLTS, AmplifierConfig
+from drivers.servo_hs7940 import ServoConfig
+
+__all__ = ["AmplifierConfig", "MfcConfig", "ServoConfig", "StrainConfig"]
+
+
+@dataclass(frozen=True, slots=True)
+class MfcConfig:
+    """``[mfc]``: the drive signals X1, X2 (eqs. 3-4) and the complementary bimorph drive."""
+
+    a1: float = field(default=0.5, metadata={"min": -1.0, "max": 1.0, "doc": "start-up amplitude A1 of X1 (bimorph I), -1..1 of the drive range"})
+    a2: float = field(default=0.5, metadata={"min": -1.0, "max": 1.0, "doc": "start-up amplitude A2 of X2 (bimorph II)"})
+    f1_hz: float = field(default=1.0, metadata={"min": 0.0, "max": 50.0, "unit": "Hz", "doc": "start-up frequency f1 of X1"})
+    f2_hz: float = field(default=1.0, metadata={"min": 0.0, "max": 50.0, "unit": "Hz", "doc": "start-up frequency f2 of X2"})
+    omega_deg: float = field(default=-90.0, metadata={"min": -360.0, "max": 360.0, "unit": "deg", "doc": "start-up phase shift omega of X2 (negative: bimorph II lags, a wave running tailwards)"})
+    max_freq_hz: float = field(default=10.0, metadata={"min": 0.1, "max": 50.0, "unit": "Hz", "doc": "commands above are clamped (counted)"})
+    amp_rate_per_s: float = field(default=1.0, metadata={"min": 0.01, "max": 100.0, "unit": "1/s", "doc": "fastest change of A1, A2 (full scale per second)"})
+    freq_rate_hz_per_s: float = field(default=2.0, metadata={"min": 0.01, "max": 1000.0, "unit": "Hz/s", "doc": "fastest change of f1, f2"})
+    phase_rate_deg_per_s: float = field(default=180.0, metadata={"min": 1.0, "max": 36000.0, "unit": "deg/s", "doc": "fastest change of omega (and of the phase lock when f1 = f2)"})
+    drive_min_volts: float = field(default=-500.0, metadata={"min": HARD_MIN_VOLTS, "max": HARD_MAX_VOLTS, "unit": "V", "doc": "voltage of an MFC at X = -1 (its partner gets drive_max_volts)"})
+    drive_max_volts: float = field(default=1500.0, metadata={"min": HARD_MIN_VOLTS, "max": HARD_MAX_VOLTS, "unit": "V", "doc": "voltage of an MFC at X = +1 (its partner gets drive_min_volts)"})
+
+    def __post_init__(self) -> None:
+        if not self.drive_min_volts < self.drive_max_volts:
+            raise ValueError(f"mfc.drive_min_volts {self.drive_min_volts} must be below drive_max_volts {self.drive_max_volts}")
+        for name in ("f1_hz", "f2_hz"):
+            if getattr(self, name) > self.max_freq_hz:
+                raise ValueError(f"mfc.{name} {getattr(self, name)} Hz is above mfc.max_freq_hz {self.max_freq_hz} Hz")
+
+
+@dataclass(frozen=True, slots=True)
+class StrainConfig:
+    """``[strain]``: the two strain-gauge bridges (eq. 9/12) and the spine geometry (eqs. 5-7)."""
+
+    k1_per_v: float = field(default=0.0029, metadata={"min": -1.0, "max": 1.0, "unit": "1/V", "doc": "gauge gain k1: eps1 = k1 (u1 - u_off1) (eq. 12)"})
+    u_off1_v: float = field(default=1.4464, metadata={"min": 0.0, "max": 3.3, "unit": "V", "doc": "gauge 1 offset u_off1 (eq. 12)"})
+    k2_per_v: float = field(default=0.0025, metadata={"min": -1.0, "max": 1.0, "unit": "1/V", "doc": "gauge gain k2 (eq. 12)"})
+    u_off2_v: float = field(default=1.6156, metadata={"min": 0.0, "max": 3.3, "unit": "V", "doc": "gauge 2 offset u_off2 (eq. 12)"})
+    b_mm: float = field(default=1.45, metadata={"min": 0.01, "max": 50.0, "unit": "mm", "doc": "distance of the strained surface from the neutral fibre (r = b / eps)"})
+    segment_mm: float = field(default=85.0, metadata={"min": 1.0, "max": 1000.0, "unit": "mm", "doc": "length L of each bimorph (arc) segment"})
+    passive_mm: float = field(default=18.0, metadata={"min": 0.0, "max": 1000.0, "unit": "mm", "doc": "length z of the straight passive part between the bimorphs"})
+    spine_points: int = field(default=9, metadata={"min": 2, "max": 200, "doc": "points of the spine published in mfc.spine (evenly spaced, base to tip)"})
+    max_rotation_deg: float = field(default=45.0, metadata={"min": 1.0, "max": 180.0, "unit": "deg", "doc": "segment rotations beyond this are flagged (outside the model's calibrated range)"})
+    adc_min_v: float = field(default=0.02, metadata={"min": 0.0, "max": 3.3, "unit": "V", "doc": "a gauge reading at or below this is taken as railed (clipped) and flagged"})
+    adc_max_v: float = field(default=3.28, metadata={"min": 0.0, "max": 3.3, "unit": "V", "doc": "a gauge reading at or above this is taken as railed (clipped) and flagged"})
+
+    def __post_init__(self) -> None:
+        for name in ("k1_per_v", "k2_per_v"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v != 0.0):
+                raise ValueError(f"strain.{name} must be a non-zero finite gain, got {v}")
+        if not self.adc_min_v < self.adc_max_v:
+            raise ValueError(f"strain.adc_min_v {self.adc_min_v} must be below adc_max_v {self.adc_max_v}")
