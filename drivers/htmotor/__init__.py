@@ -1,0 +1,1 @@
+"""HT-S-6025 brushless motor on CAN: protocol table, codec, DBC files, driver."""

@@ -1,0 +1,139 @@
+"""Pure encode and decode of a motor protocol's frames (bytes <-> values).
+
+Generic over a :class:`~drivers.htmotor.schema.Protocol` table; the default
+is the Haitai HT table. Values are physical (``speed_rpm`` in rpm, not 0.1 rpm
+steps): fields with scale 1 are ints, scaled fields floats computed as
+``raw * scale`` (the same arithmetic cantools uses on the DBC file).
+"""
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from drivers.htmotor.protocol import HT_PROTOCOL
+from drivers.htmotor.schema import Command, Field, Protocol
+
+Value = int | float
+
+
+class CodecError(ValueError):
+    """A frame that cannot be encoded or decoded; the message says which field and why."""
+
+
+@dataclass(frozen=True, slots=True)
+class Frame:
+    """A classic CAN frame: 11-bit id and up to 8 data bytes."""
+
+    arbitration_id: int
+    data: bytes
+
+
+@dataclass(frozen=True, slots=True)
+class Decoded:
+    command: str
+    code: int
+    motor_id: int
+    values: Mapping[str, Value]
+
+
+class _Layout:
+    __slots__ = ("fields", "struct", "names")
+
+    def __init__(self, fields: tuple[Field, ...], byte_order: str) -> None:
+        self.fields = fields
+        self.struct = struct.Struct(byte_order + "".join(f.fmt for f in fields))
+        self.names = tuple(f.name for f in fields)
+
+
+class Codec:
+    """Encoder and decoder for one protocol table."""
+
+    def __init__(self, protocol: Protocol = HT_PROTOCOL) -> None:
+        self.protocol = protocol
+        bo = protocol.byte_order
+        self._req = {c.code: _Layout(c.request, bo) for c in protocol.commands}
+        self._rep = {c.code: _Layout(c.reply, bo) for c in protocol.commands}
+
+    # ---- encoding ------------------------------------------------------------
+    def encode_request(self, command: str, motor_id: int, **values: Value) -> Frame:
+        """The frame that asks motor ``motor_id`` to do ``command``."""
+        c = self.protocol.command(command)
+        return self._encode(c, self._req[c.code], motor_id, values, "request")
+
+    def encode_reply(self, command: str, motor_id: int, **values: Value) -> Frame:
+        """The frame motor ``motor_id`` answers ``command`` with (what an emulator sends)."""
+        c = self.protocol.command(command)
+        return self._encode(c, self._rep[c.code], motor_id, values, "reply")
+
+    def _encode(self, c: Command, layout: _Layout, motor_id: int, values: Mapping[str, Value], what: str) -> Frame:
+        self._check_motor_id(motor_id)
+        unknown = set(values) - set(layout.names)
+        missing = [n for n in layout.names if n not in values]
+        if unknown or missing:
+            want = ", ".join(layout.names) or "no values"
+            raise CodecError(f"{c.name} {what} takes {want}; got {', '.join(sorted(values)) or 'none'}")
+        raws = [_to_raw(c.name, f, values[f.name]) for f in layout.fields]
+        return Frame(self.protocol.arbitration_id(c.code, motor_id), layout.struct.pack(*raws))
+
+    def _check_motor_id(self, motor_id: int) -> None:
+        top = self.protocol.max_motor_id
+        if isinstance(motor_id, bool) or not isinstance(motor_id, int) or not 0 <= motor_id <= top:
+            raise CodecError(f"motor id {motor_id!r} is not an integer from 0 to {top}")
+
+    # ---- decoding ------------------------------------------------------------
+    def command_of(self, arbitration_id: int) -> tuple[Command, int] | None:
+        """(command, motor id) of an id in this protocol, or None."""
+        code, motor_id = self.protocol.split_id(arbitration_id)
+        c = self.protocol.by_code(code)
+        return None if c is None else (c, motor_id)
+
+    def decode_request(self, arbitration_id: int, data: bytes) -> Decoded:
+        return self._decode(arbitration_id, data, self._req, "request")
+
+    def decode_reply(self, arbitration_id: int, data: bytes) -> Decoded:
+        return self._decode(arbitration_id, data, self._rep, "reply")
+
+    def _decode(self, arbitration_id: int, data: bytes, layouts: dict[int, _Layout], what: str) -> Decoded:
+        found = self.command_of(arbitration_id)
+        if found is None:
+            raise CodecError(f"id 0x{arbitration_id:03X} is no {self.protocol.name} command "
+                             f"(command 0x{arbitration_id >> self.protocol.id_shift:02X} is not in the table)")
+        c, motor_id = found
+        layout = layouts[c.code]
+        n = layout.struct.size
+        if len(data) < n:
+            raise CodecError(f"{c.name} {what} (id 0x{arbitration_id:03X}) needs {n} data bytes, got {len(data)}")
+        raws = layout.struct.unpack_from(bytes(data), 0)  # extra padding bytes are ignored
+        values = {f.name: (r if f.integer else r * f.scale) for f, r in zip(layout.fields, raws)}
+        return Decoded(c.name, c.code, motor_id, values)
+
+
+def _to_raw(command: str, f: Field, value: Value) -> int:
+    lo, hi = f.raw_range
+    unit = f" {f.unit}" if f.unit else ""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise CodecError(f"{command}.{f.name} = {value!r} is not a number")
+    if f.integer:
+        if isinstance(value, float):
+            if not value.is_integer():
+                raise CodecError(f"{command}.{f.name} = {value!r} must be a whole number{unit}")
+            value = int(value)
+        raw = value
+    else:
+        if not math.isfinite(value):
+            raise CodecError(f"{command}.{f.name} = {value!r} is not finite")
+        raw = round(value / f.scale)
+    if not lo <= raw <= hi:
+        raise CodecError(f"{command}.{f.name} = {value!r}{unit} is outside "
+                         f"{_phys(f, lo)}..{_phys(f, hi)}{unit} (the {f.fmt!r} field's range)")
+    return int(raw)
+
+
+def _phys(f: Field, raw: int) -> str:
+    return str(raw) if f.integer else f"{raw * f.scale:g}"
+
+
+#: the codec of the Haitai HT protocol
+HT_CODEC = Codec(HT_PROTOCOL)
