@@ -1,0 +1,89 @@
+"""Every fault that can be injected, by name (``caudal run --list-faults`` prints this)."""
+from __future__ import annotations
+
+from sim_hal.faults import injections as inj
+from sim_hal.faults.kinds import FaultKind, Param
+from sim_hal.faults.spec import FaultSpecError
+
+_SERIAL_PORT = Param("port", str, None, "serial port (default imu_peduncle)")
+_DIR = Param("dir", str, "rx", "rx (device to firmware), tx (firmware to device) or both")
+_CAN_PORT = Param("port", str, None, "CAN port (default motor)")
+_PROB = dict(lo=0.0, hi=1.0)
+
+KINDS: tuple[FaultKind, ...] = (
+    # ---- the IMU line ----------------------------------------------------------------
+    FaultKind("imu-drop", "serial line", "bytes on the IMU line are lost, each with probability P",
+              inj.line_drop, (Param("p", float, 0.05, "probability that a byte is lost", **_PROB), _SERIAL_PORT, _DIR),
+              main="p", profiles=("dolphin",), examples=("imu-drop@2+1", "imu-drop@2:0.3,port=imu_fluke")),
+    FaultKind("imu-corrupt", "serial line", "bytes on the IMU line get one bit flipped, each with probability P",
+              inj.line_corrupt, (Param("p", float, 0.01, "probability that a byte is corrupted", **_PROB),
+                                 _SERIAL_PORT, _DIR),
+              main="p", profiles=("dolphin",), examples=("imu-corrupt@2+1:0.05",)),
+    FaultKind("imu-garbage", "serial line", "bursts of BYTES random bytes land in the IMU stream every EVERY_MS",
+              inj.GarbageFault, (Param("bytes", int, 64, "bytes per burst", lo=1, hi=65536),
+                                 Param("every_ms", float, 100.0, "time between bursts", lo=1.0, hi=60000.0, unit="ms"),
+                                 _SERIAL_PORT, _DIR),
+              main="bytes", profiles=("dolphin",), examples=("imu-garbage@2+0.5", "imu-garbage@2+0.5:256")),
+    FaultKind("imu-baud", "serial line", "the IMU talks at another baud rate (default: 115200, or 9600 if the "
+              "port is at 115200); the firmware reads framing garbage",
+              inj.WrongBaudFault, (Param("baud", int, None, "the device's baud rate", lo=1200, hi=4_000_000, unit="baud"),
+                                   _SERIAL_PORT),
+              main="baud", profiles=("dolphin",), examples=("imu-baud@2+1", "imu-baud@2+1:921600")),
+    FaultKind("imu-unplug", "serial line", "the IMU's cable is pulled out (reads fail, bytes lost) and, after D, "
+              "plugged back in; the firmware must reopen the port",
+              inj.UnplugFault, (_SERIAL_PORT,), profiles=("dolphin",), examples=("imu-unplug@2+1", "imu-unplug@2")),
+    # ---- CAN at the firmware's controller ---------------------------------------------
+    FaultKind("can-bus-off", "CAN", "the firmware's CAN controller goes bus-off: sends fail (ENETDOWN), nothing is "
+              "received; after D it restarts",
+              lambda env, p: inj.CanFault(env, p, "bus-off"), (_CAN_PORT,), profiles=("dolphin",),
+              examples=("can-bus-off@3+0.5", "can-bus-off@3")),
+    FaultKind("can-queue-full", "CAN", "the transmit queue is full: sends fail (ENOBUFS) with probability P",
+              lambda env, p: inj.CanFault(env, p, "queue-full"),
+              (Param("p", float, 1.0, "probability that a send is refused", **_PROB), _CAN_PORT),
+              main="p", profiles=("dolphin",), examples=("can-queue-full@3+0.2", "can-queue-full@3+1:0.5")),
+    FaultKind("can-error-frames", "CAN", "error frames (stuff errors) arrive at RATE_HZ, with a climbing error count",
+              lambda env, p: inj.CanFault(env, p, "error-frames"),
+              (Param("rate_hz", float, 100.0, "error frames per second", lo=0.1, hi=10000.0, unit="Hz"), _CAN_PORT),
+              main="rate_hz", profiles=("dolphin",), examples=("can-error-frames@3+1", "can-error-frames@3+1:500")),
+    # ---- PWM and ADC ports ------------------------------------------------------------
+    FaultKind("pwm-fail", "PWM", "writes to a PWM channel fail (hal.errors.PortWriteError)",
+              inj.pwm_fail, (Param("port", str, None, "PWM port (default servo on the dolphin, amp1 on the fish)"),),
+              examples=("pwm-fail@2+0.5", "pwm-fail@2:port=amp3")),
+    FaultKind("adc-fail", "ADC", "reads of an analog input fail (hal.errors.HalError)",
+              inj.adc_fail, (Param("port", str, None, "ADC port (default strain1)"),), profiles=("mfc-fish",),
+              examples=("adc-fail@2+0.5:port=strain2",)),
+    # ---- the firmware's own time ----------------------------------------------------------
+    FaultKind("task-overrun", "scheduler", "a task in the firmware's table runs US per activation (every EVERY_MS), "
+              "far over its 100 us budget",
+              inj.OverrunFault, (Param("us", float, 2000.0, "run time per activation", lo=1.0, hi=1e6, unit="us"),
+                                 Param("every_ms", float, 10.0, "activation period", lo=0.1, hi=60000.0, unit="ms"),
+                                 Param("task", str, "hog", "the injected task's name")),
+              main="us", needs_firmware=True, examples=("task-overrun@2+0.1", "task-overrun@2+0.1:5000")),
+    FaultKind("clock-stall", "scheduler", "the firmware's clock stops (reads return the same time) for D",
+              inj.clock_stall, (), examples=("clock-stall@2+0.05",)),
+)
+
+_BY_NAME = {k.name: k for k in KINDS}
+
+
+def register(kind: FaultKind) -> None:
+    """Add a fault kind (for parts whose hooks live elsewhere, e.g. the motor emulator)."""
+    if kind.name in _BY_NAME:
+        raise ValueError(f"fault kind {kind.name!r} is registered twice")
+    _BY_NAME[kind.name] = kind
+
+
+def kind(name: str) -> FaultKind:
+    k = _BY_NAME.get(name)
+    if k is None:
+        import difflib
+
+        near = difflib.get_close_matches(name, list(_BY_NAME), n=1)
+        hint = f"did you mean {near[0]!r}? " if near else ""
+        raise FaultSpecError(f"unknown fault {name!r}; {hint}faults are {', '.join(sorted(_BY_NAME))} "
+                             "('caudal run --list-faults' explains each)")
+    return k
+
+
+def all_kinds() -> list[FaultKind]:
+    return sorted(_BY_NAME.values(), key=lambda k: (k.group, k.name))

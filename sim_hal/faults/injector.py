@@ -1,0 +1,122 @@
+"""The fault schedule of a simulated world, stepped with it.
+
+``world.faults.add("imu-unplug@2+1")`` schedules a fault; the injector, a
+simulated device stepped before the firmware's tasks in each tick, puts it on
+at its start time and takes it off at its end, in simulated time (so a fault
+lands on the same tick in every run). ``summary()`` says what was injected and
+what each injection did; what the firmware *detected* is the run summary's
+``faults`` list.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+from sim_hal.faults.catalog import kind as kind_named
+from sim_hal.faults.injections import seeded
+from sim_hal.faults.kinds import FaultEnv, FaultKind, Injection
+from sim_hal.faults.spec import FaultSpec, FaultSpecError, parse_spec
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Scheduled:
+    spec: FaultSpec
+    kind: FaultKind
+    params: dict[str, Any]
+    injection: Injection
+    start_ns: int
+    end_ns: int | None
+    state: str = "pending"  # pending -> on -> cleared
+    applied_at_s: float | None = None
+    cleared_at_s: float | None = None
+
+
+class FaultInjector:
+    """A :class:`~sim_hal.world.SimDevice` holding the world's fault schedule."""
+
+    name = "faults"
+
+    def __init__(self, world: Any) -> None:
+        """``world`` is the :class:`sim_hal.world.SimWorld`; the injector adds itself
+        to its devices, first, so that a fault due at a tick acts on that tick."""
+        self.world = world
+        world.devices.insert(0, self)
+        self.firmware: Any | None = None
+        self.scheduled: list[Scheduled] = []
+        self._t0_ns: int | None = None
+        self._last_ns = 0
+
+    def attach_firmware(self, firmware: Any) -> None:
+        """Faults inside the firmware process (an overrunning task) need its scheduler."""
+        self.firmware = firmware
+
+    def add(self, spec: str | FaultSpec) -> Scheduled:
+        """Schedule a fault; raises :class:`FaultSpecError` naming what is wrong with it."""
+        s = parse_spec(spec) if isinstance(spec, str) else spec
+        k = kind_named(s.name)
+        if self.world.profile not in k.profiles:
+            raise FaultSpecError(f"fault {s.text!r}: {k.name} applies to {', '.join(k.profiles)}, "
+                                 f"not the {self.world.profile}")
+        params = k.resolve(s)
+        env = FaultEnv(self.world, self.firmware, seeded(self.world.plant.seed, len(self.scheduled), s.text))
+        try:
+            injection = k.make(env, params)
+        except FaultSpecError as exc:
+            raise FaultSpecError(f"fault {s.text!r}: {exc}") from None
+        except TypeError as exc:  # a port of the wrong kind (a real tty instead of a simulated cable)
+            raise FaultSpecError(f"fault {s.text!r}: {exc}") from None
+        start_ns = round(s.start_s * 1e9)
+        end_ns = None if s.end_s is None else round(s.end_s * 1e9)
+        if self._t0_ns is not None and start_ns < self._last_ns - self._t0_ns:
+            raise FaultSpecError(f"fault {s.text!r} starts at {s.start_s:g} s, which has already passed")
+        item = Scheduled(s, k, params, injection, start_ns, end_ns)
+        self.scheduled.append(item)
+        log.info("fault %s scheduled on %s", s.text, injection.target)
+        return item
+
+    # ---- SimDevice ---------------------------------------------------------------------
+    def step(self, now_ns: int) -> None:
+        if self._t0_ns is None:
+            self._t0_ns = now_ns
+        self._last_ns = now_ns
+        t = now_ns - self._t0_ns
+        for s in self.scheduled:
+            if s.state == "pending" and t >= s.start_ns:
+                s.state = "on"
+                s.applied_at_s = round(t / 1e9, 6)
+                log.warning("injecting fault %s on %s at %.3f s", s.spec.text, s.injection.target, t / 1e9)
+                s.injection.apply(now_ns)
+            if s.state == "on":
+                if s.end_ns is not None and t >= s.end_ns:
+                    s.injection.revert(now_ns)
+                    s.state = "cleared"
+                    s.cleared_at_s = round(t / 1e9, 6)
+                    log.warning("fault %s on %s cleared at %.3f s", s.spec.text, s.injection.target, t / 1e9)
+                else:
+                    s.injection.step(now_ns)
+
+    def clear_all(self) -> None:
+        """Take every fault that is on off (the hardware is then as it was)."""
+        for s in self.scheduled:
+            if s.state == "on":
+                s.injection.revert(self._last_ns)
+                s.state = "cleared"
+                s.cleared_at_s = None if self._t0_ns is None else round((self._last_ns - self._t0_ns) / 1e9, 6)
+
+    def close(self) -> None:
+        self.clear_all()
+
+    def active(self) -> list[str]:
+        return [s.spec.text for s in self.scheduled if s.state == "on"]
+
+    def summary(self) -> dict[str, Any]:
+        return {"injected": [{
+            "spec": s.spec.text, "name": s.kind.name, "target": s.injection.target,
+            "start_s": s.spec.start_s, "end_s": s.spec.end_s, "state": s.state,
+            "applied_at_s": s.applied_at_s, "cleared_at_s": s.cleared_at_s,
+            "params": {k: v for k, v in s.params.items() if v is not None},
+            **s.injection.stats(),
+        } for s in self.scheduled]}
