@@ -12,13 +12,21 @@ import os
 import termios
 import tty
 from collections import deque
+from collections.abc import Callable
 
 import serial
 from serial.serialutil import PortNotOpenError, SerialBase
 
 
 class MemorySerial(SerialBase):
-    """One end of an in-memory cable; ``peer`` is the other end."""
+    """One end of an in-memory cable; ``peer`` is the other end.
+
+    Fault hooks (``sim_hal.faults``): ``tap(data) -> data`` is what the cable
+    does to the bytes this end sends (drop, corrupt, insert); :meth:`unplug`
+    pulls the cable out and :meth:`replug` puts it back, after which this end
+    works again only once it is reopened (``close()`` then ``open()``), as a
+    tty whose USB adapter was pulled out and plugged in again.
+    """
 
     def __init__(self, name: str, baudrate: int = 9600) -> None:
         self._rx: deque[bytes] = deque()
@@ -26,6 +34,9 @@ class MemorySerial(SerialBase):
         self._rx_head = b""
         self.peer: MemorySerial | None = None
         self.unplugged = False
+        self.tap: Callable[[bytes], bytes] | None = None
+        self._stale = False  # unplugged since this handle was opened: dead until reopened
+        self.reopens = 0
         self.bytes_written = 0
         self.bytes_dropped = 0
         super().__init__(port=None, baudrate=baudrate, timeout=0)
@@ -34,6 +45,12 @@ class MemorySerial(SerialBase):
 
     # SerialBase hooks
     def open(self) -> None:
+        if self.unplugged:
+            raise serial.SerialException(f"could not open port {self.name}: [Errno 2] No such file or directory")
+        if self._stale:
+            self._stale = False
+            self.reopens += 1
+            self.reset_input_buffer()
         self.is_open = True
 
     def close(self) -> None:
@@ -42,10 +59,22 @@ class MemorySerial(SerialBase):
     def _reconfigure_port(self, force_update: bool = False) -> None:
         pass
 
+    def unplug(self) -> None:
+        """Pull this end's cable out: reads and writes fail until replugged and reopened."""
+        self.unplugged = True
+        self._stale = True
+        self.reset_input_buffer()
+
+    def replug(self) -> None:
+        """Plug the cable back in; this handle stays dead until ``close()`` + ``open()``."""
+        self.unplugged = False
+
     @property
     def in_waiting(self) -> int:
         if not self.is_open:
             raise PortNotOpenError()
+        if self._stale:
+            raise serial.SerialException(f"{self.name}: device disconnected (reopen the port once it is back)")
         return self._rx_len
 
     def _deliver(self, data: bytes) -> None:
@@ -55,7 +84,7 @@ class MemorySerial(SerialBase):
     def read(self, size: int = 1) -> bytes:
         if not self.is_open:
             raise PortNotOpenError()
-        if self.unplugged:
+        if self.unplugged or self._stale:
             raise serial.SerialException(f"{self.name}: device disconnected")
         out = bytearray()
         while len(out) < size and self._rx:
@@ -74,12 +103,14 @@ class MemorySerial(SerialBase):
     def write(self, data: bytes | bytearray | memoryview) -> int:
         if not self.is_open:
             raise PortNotOpenError()
-        if self.unplugged:
+        if self.unplugged or self._stale:
             raise serial.SerialException(f"{self.name}: device disconnected")
         b = bytes(data)
         self.bytes_written += len(b)
         if self.peer is not None and self.peer.is_open and not self.peer.unplugged:
-            self.peer._deliver(b)
+            out = b if self.tap is None else self.tap(b)
+            if out:
+                self.peer._deliver(out)
         else:
             self.bytes_dropped += len(b)
         return len(b)
