@@ -7,4 +7,6 @@ and ``close()``.
 """
 from __future__ import annotations
 
-EXTENSIONS: list[str] = []
+EXTENSIONS: list[str] = [
+    "tools.run_log",
+]

@@ -1,0 +1,213 @@
+"""Recording a session (``tools.runner.Session``) into a run log directory.
+
+:func:`record_session` finds the ports the firmware opened, puts a tap on each
+that can be tapped (see :mod:`tools.runlog.taps`), writes the manifest and the
+configuration, and hooks a :class:`~tools.runlog.recorder.Recorder` into the
+scheduler: the CAN sniffer's gap drain is the first simulated device (so it
+runs before any device sends), the inputs are read after the world stepped,
+the outputs after the tasks. Frames the firmware sends while it closes are
+collected by a closer that runs after all of the firmware's own.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from firmware_py.config import dump_config
+from firmware_py.config.schema import to_table
+from sim_hal.plant_config import load_plant_config
+from tools.runlog.files import FileSink, prepare_dir
+from tools.runlog.layout import CONFIG, FORMAT, FORMAT_VERSION, command_line, versions, write_manifest
+from tools.runlog.recorder import Recorder
+from tools.runlog.taps import CableTap, CanSniffer, CanSource, serial_tap
+
+log = logging.getLogger(__name__)
+
+
+class _GapDrain:
+    """A pseudo-device stepped first in the world: collects what the firmware sent between ticks."""
+
+    name = "runlog-gap"
+
+    def __init__(self, rec: Recorder) -> None:
+        self.rec = rec
+
+    def step(self, now_ns: int) -> None:
+        self.rec.gap(now_ns)
+
+    def close(self) -> None:
+        pass
+
+
+def _can_sources(session: Any, notes: dict[str, dict[str, Any]]) -> list[CanSource]:
+    fw = session.firmware
+    out: list[CanSource] = []
+    names = sorted(n for k, n in fw.ports.opened() if k == "can")
+    if session.world is not None:
+        world = session.world
+        if names:
+            bus = world.open_can()
+            label = names[0] if len(names) == 1 else "+".join(names)
+            how = f"sniffer on the simulated {world.can_interface} channel {world.can_channel}; direction from the tick phase"
+            out.append(CanSniffer(label, bus, "phase", how))
+            for n in names:
+                notes[f"can.{n}"] = {"recorded": True, "how": how}
+        return out
+    from hal.linux.can_bus import open_can  # real ports only
+    for n in names:
+        cfg = fw.config.hal.can.get(n)
+        if cfg is None or cfg.interface != "socketcan":
+            why = (f"interface {cfg.interface if cfg else '?'} cannot be shared with a second reader; "
+                   "record it with the adapter's own tool")
+            notes[f"can.{n}"] = {"recorded": False, "why": why}
+            continue
+        how = f"second SocketCAN socket on {cfg.channel}; direction from MSG_DONTROUTE (frames this host sent)"
+        out.append(CanSniffer(n, open_can(f"{n}-log", cfg), "flags", how))
+        notes[f"can.{n}"] = {"recorded": True, "how": how}
+    return out
+
+
+def _serial_taps(session: Any, notes: dict[str, dict[str, Any]]) -> list[CableTap]:
+    fw = session.firmware
+    taps = []
+    for kind, n in sorted(fw.ports.opened()):
+        if kind != "serial":
+            continue
+        tap = serial_tap(n, fw.ports.serial(n))
+        if tap is None:
+            notes[f"serial.{n}"] = {"recorded": False, "why": "a real or pty serial line cannot be tapped from outside the firmware"}
+        else:
+            taps.append(tap)
+            notes[f"serial.{n}"] = {"recorded": True, "how": tap.how}
+    return taps
+
+
+def _pwm_adc(session: Any, notes: dict[str, dict[str, Any]]) -> tuple[dict[str, Any], dict[str, Any]]:
+    fw = session.firmware
+    pwm, adc = {}, {}
+    for kind, n in sorted(fw.ports.opened()):
+        if kind == "pwm":
+            pwm[n] = fw.ports.pwm(n)
+            notes[f"pwm.{n}"] = {"recorded": True, "how": "output state after each tick's tasks"}
+        elif kind == "adc":
+            if session.world is not None:
+                adc[n] = fw.ports.adc(n)
+                notes[f"adc.{n}"] = {"recorded": True, "how": "the simulated reading, after the world stepped"}
+            else:
+                notes[f"adc.{n}"] = {"recorded": False, "why": "reading a real converter again would add a conversion the firmware does not make"}
+    return pwm, adc
+
+
+class RunRecording:
+    """A recording of one session: ``summary()`` and ``close()`` for ``caudal run``."""
+
+    def __init__(self, session: Any, root: Path, timing: bool = True, fsync_every_ticks: int = 0) -> None:
+        prepare_dir(root)
+        self.root = root
+        self.session = session
+        fw = session.firmware
+        self.fw = fw
+        self.notes: dict[str, dict[str, Any]] = {}
+        can_sources = _can_sources(session, self.notes)
+        taps = _serial_taps(session, self.notes)
+        pwm, adc = _pwm_adc(session, self.notes)
+        tasks = [t.name for t in fw.scheduler.tasks]
+        self.sink = FileSink(root, [t.port for t in taps], tasks, timing=timing, fsync_every_ticks=fsync_every_ticks)
+        self.can_epoch_s = int(time.time())
+        self.rec = Recorder(fw, self.sink, can_sources=can_sources, serial_taps=taps, pwm=pwm, adc=adc,
+                            timing=timing, can_epoch_s=self.can_epoch_s)
+        self._w0 = time.perf_counter()
+        self.manifest = self._manifest()
+        (root / CONFIG).write_text(dump_config(fw.config), encoding="utf-8")
+        write_manifest(root, self.manifest)
+        self._hook()
+        self._closed = False
+        self._finished = False
+
+    def _manifest(self) -> dict[str, Any]:
+        fw, s = self.fw, self.session
+        plant = load_plant_config(fw.config.plant)
+        inputs_ok = all(v["recorded"] for k, v in self.notes.items() if k.split(".")[0] in ("can", "serial", "adc"))
+        lockstep = s.world is not None and not s.realtime
+        why = None if lockstep and inputs_ok else (
+            "recorded in real time: the inputs' timing is not the firmware's" if not lockstep
+            else "not every input port could be recorded (see ports)")
+        return {
+            "format": FORMAT, "format_version": FORMAT_VERSION,
+            "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "created_unix_s": time.time(),
+            "command": command_line(),
+            "profile": fw.profile, "hal": s.hal, "realtime": bool(s.realtime), "lockstep": lockstep,
+            "seed": plant.seed,
+            "can_log_epoch_s": self.can_epoch_s,
+            "base_tick_hz": fw.scheduler.base_tick_hz, "tick_ns": fw.scheduler.tick_ns,
+            "first_tick": fw.scheduler.tick, "clock_ns_at_start": fw.ports.clock.now_ns(),
+            "replayable": why is None, "not_replayable_because": why,
+            "versions": versions(),
+            "tasks": [{"name": t.name, "period_ms": t.period_s * 1e3, "priority": t.priority,
+                       "budget_us": t.budget_us} for t in fw.scheduler.tasks],
+            "ports": self.notes,
+            "pwm_initial": self.rec.initial_pwm,
+            "config": to_table(fw.config),
+            "plant_effective": to_table(plant),
+            "complete": False,
+        }
+
+    def _hook(self) -> None:
+        sch = self.fw.scheduler
+        world = self.session.world
+        if world is not None:
+            world.devices.insert(0, _GapDrain(self.rec))
+            sch.add_before_tick(self.rec.pre)
+        else:
+            def pre(k: int, now_ns: int) -> None:
+                self.rec.gap(now_ns)
+                self.rec.pre(k, now_ns)
+            sch.add_before_tick(pre)
+        sch.add_after_tick(lambda k, now_ns: self.rec.post(k, now_ns))
+        self.fw.parts.closers.insert(0, self.finish)  # closers run in reverse: this one last
+
+    def _outcome(self) -> dict[str, Any]:
+        fw = self.fw
+        return {
+            "complete": True,
+            "ticks": self.rec.ticks, "last_tick": self.rec.last_tick,
+            "stop": fw.stop_result, "stop_signal": fw.stop_signal,
+            "stop_tick": self.rec.stop_tick,
+            "faults": len(fw.supervisor.faults),
+            "can_frames": self.rec.frames_total,
+            "wall_s": round(time.perf_counter() - self._w0, 3),
+        }
+
+    def summary(self) -> dict[str, Any]:
+        return {"dir": str(self.root), "ticks": self.rec.ticks, "can_frames": self.rec.frames_total,
+                "replayable": self.manifest["replayable"],
+                "not_recorded": sorted(k for k, v in self.notes.items() if not v["recorded"])}
+
+    def close(self) -> None:
+        """The run is over: the manifest gets its outcome (the firmware closes after this)."""
+        if self._closed:
+            return
+        self._closed = True
+        self.manifest.update(self._outcome())
+        write_manifest(self.root, self.manifest)
+
+    def finish(self) -> None:
+        """After the firmware's own closers: frames sent while closing, then the files."""
+        if self._finished:
+            return
+        self._finished = True
+        try:
+            self.rec.finish()
+        finally:
+            self.rec.close()
+            self.manifest.update(self._outcome())
+            write_manifest(self.root, self.manifest)
+            log.info("run log: %d ticks, %d CAN frames in %s", self.rec.ticks, self.rec.frames_total, self.root)
+
+
+def record_session(session: Any, root: str | Path, timing: bool = True) -> RunRecording:
+    return RunRecording(session, Path(root), timing=timing)

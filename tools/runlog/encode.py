@@ -1,0 +1,102 @@
+"""Topic values as JSON: exact, stable, and the same in a run and in its replay.
+
+A topic's value is a frozen dataclass of numbers, strings, tuples and nested
+dataclasses (``docs/DEVELOPING.md``). :func:`encode_value` turns it into plain
+JSON values; floats keep their ``repr`` (JSON round-trips them exactly, NaN and
+infinities included as ``NaN``/``Infinity``), so two runs that publish the same
+values produce the same bytes. The dataclass's field names are kept, so a log
+reads with ``jq`` and plots look fields up by name.
+"""
+from __future__ import annotations
+
+import dataclasses
+import enum
+import json
+import math
+from typing import Any
+
+_FIELDS: dict[type, tuple[str, ...]] = {}
+
+
+def _field_names(cls: type) -> tuple[str, ...]:
+    names = _FIELDS.get(cls)
+    if names is None:
+        names = tuple(f.name for f in dataclasses.fields(cls))
+        _FIELDS[cls] = names
+    return names
+
+
+def encode_value(v: Any) -> Any:
+    """A JSON-ready form of ``v`` (dataclass -> dict of its fields, tuple -> list...)."""
+    if v is None or isinstance(v, (bool, int, float, str)):
+        if isinstance(v, enum.Enum):
+            return v.value
+        return v
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        return {n: encode_value(getattr(v, n)) for n in _field_names(type(v))}
+    if isinstance(v, enum.Enum):
+        return encode_value(v.value)
+    if isinstance(v, (tuple, list)):
+        return [encode_value(x) for x in v]
+    if isinstance(v, dict):
+        return {str(k): encode_value(x) for k, x in v.items()}
+    if isinstance(v, (bytes, bytearray, memoryview)):
+        return bytes(v).hex()
+    if hasattr(v, "tolist"):  # numpy scalars and arrays
+        return encode_value(v.tolist())
+    # anything else: its repr (flagged, so a reader knows it is not a number)
+    return {"__repr__": repr(v)}
+
+
+def dumps(obj: Any) -> str:
+    """Compact JSON, one line, deterministic."""
+    return json.dumps(obj, separators=(",", ":"), allow_nan=True)
+
+
+def is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def flatten(v: Any, prefix: str = "") -> dict[str, float]:
+    """Numeric leaves of an encoded value by dotted path (``state.x1``, ``rates_dps.0``)."""
+    out: dict[str, float] = {}
+    if isinstance(v, bool):
+        out[prefix or "value"] = float(v)
+    elif is_number(v):
+        out[prefix or "value"] = float(v)
+    elif isinstance(v, dict):
+        if "__repr__" in v:
+            return out
+        for k, x in v.items():
+            out.update(flatten(x, f"{prefix}.{k}" if prefix else str(k)))
+    elif isinstance(v, list) and len(v) <= 16:  # long lists (spine points) are not series
+        for i, x in enumerate(v):
+            out.update(flatten(x, f"{prefix}.{i}" if prefix else str(i)))
+    return out
+
+
+def first_difference(a: Any, b: Any, path: str = "") -> tuple[str, Any, Any] | None:
+    """The first (path, a, b) where two encoded values differ, or None when equal."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in list(a) + [k for k in b if k not in a]:
+            if k not in a or k not in b:
+                return (f"{path}.{k}" if path else k, a.get(k, "<absent>"), b.get(k, "<absent>"))
+            d = first_difference(a[k], b[k], f"{path}.{k}" if path else k)
+            if d is not None:
+                return d
+        return None
+    if isinstance(a, list) and isinstance(b, list):
+        for i, (x, y) in enumerate(zip(a, b)):
+            d = first_difference(x, y, f"{path}[{i}]")
+            if d is not None:
+                return d
+        if len(a) != len(b):
+            return (f"{path} (length)", len(a), len(b))
+        return None
+    if is_number(a) and is_number(b) and isinstance(a, float) and isinstance(b, float):
+        if (math.isnan(a) and math.isnan(b)) or (a == b and math.copysign(1, a) == math.copysign(1, b)):
+            return None
+        return (path, a, b)
+    if type(a) is not type(b) or a != b:
+        return (path, a, b)
+    return None

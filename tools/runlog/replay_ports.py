@@ -1,0 +1,77 @@
+"""Ports that play a run log's inputs back to a firmware.
+
+:class:`ReplayBus` *is* a python-can bus (the firmware's CAN port is a
+``BusABC``): recorded frames the firmware received are offered at the tick they
+arrived, what the firmware sends is kept for comparison. :class:`ReplayAdc`
+returns the recorded reading of the tick. Serial lines are the simulator's own
+in-memory cables, fed from the recorded bytes.
+"""
+from __future__ import annotations
+
+import copy
+from collections import deque
+from typing import Any
+
+import can
+
+from hal.adc import AnalogInput
+from hal.errors import HalError
+
+
+class ReplayBus(can.BusABC):
+    """A CAN bus whose far end is a recording."""
+
+    def __init__(self, channel: str, **kwargs: Any) -> None:
+        self.port = channel
+        self.how = "replayed from can.log"
+        self._pending: deque[can.Message] = deque()
+        self._journal: list[can.Message] = []
+        self.sent = 0
+        super().__init__(channel=channel, **kwargs)
+        self.channel_info = f"replay of CAN port {channel}"
+
+    def offer(self, msg: can.Message) -> None:
+        """Make a recorded frame available to ``recv`` (and to the journal, as received)."""
+        m = copy.copy(msg)
+        m.data = bytearray(msg.data)
+        m.is_rx = True
+        m.channel = self.port
+        self._pending.append(m)
+        self._journal.append(m)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        m = copy.copy(msg)
+        m.data = bytearray(msg.data)
+        m.is_rx = False
+        self._journal.append(m)
+        self.sent += 1
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        if self._pending:
+            return self._pending.popleft(), False
+        return None, False
+
+    # the recorder's CanSource side
+    def drain(self, phase: str) -> list[can.Message]:
+        out, self._journal = self._journal, []
+        return out
+
+    def close(self) -> None:
+        """The recorder is done with it; the firmware's ports close it (shutdown)."""
+
+
+class ReplayAdc(AnalogInput):
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.value: Any = None
+
+    def set(self, value: Any) -> None:
+        self.value = value
+
+    def read_volts(self) -> float:
+        v = self.value
+        if isinstance(v, dict):
+            raise HalError(str(v.get("error", "ADC read failed (recorded)")))
+        if v is None:
+            raise HalError(f"ADC '{self.name}': the recording has no reading for this tick")
+        return float(v)

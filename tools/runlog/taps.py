@@ -1,0 +1,137 @@
+"""Where a recorder gets the traffic of the firmware's ports, without touching them.
+
+- CAN: :class:`CanSniffer` is a second end on the firmware's bus, like
+  ``candump``: every frame on the wire, both directions. On SocketCAN python-can
+  marks the frames other sockets of this host sent (``MSG_DONTROUTE``) as
+  ``is_rx = False``: those are the firmware's. On the simulator's in-process
+  ``virtual`` bus every frame arrives ``is_rx = True``, so the direction comes
+  from *when* it was sent: the simulated devices send only while the world
+  steps (before the tasks), the firmware only while its tasks run or between
+  ticks (a safe stop). The recorder drains the sniffer at those boundaries and
+  passes the phase in.
+- Serial: :class:`CableTap` sits in the simulator's in-memory cable
+  (:class:`sim_hal.serial_pipe.MemorySerial` pair) like a Y-cable: it records
+  what each end delivers to the other, at the moment it is delivered.
+- PWM outputs and simulated ADC inputs are read through their port interface.
+
+Real serial ports and ADCs cannot be tapped from outside the firmware; the
+manifest says which ports were recorded and how.
+"""
+from __future__ import annotations
+
+import copy
+import logging
+from typing import Any, Protocol
+
+import can
+
+from hal.pwm import PwmOutput
+from sim_hal.serial_pipe import MemorySerial
+
+log = logging.getLogger(__name__)
+
+
+class CanSource(Protocol):
+    port: str
+    how: str
+
+    def drain(self, phase: str) -> list[can.Message]:
+        """Frames seen since the last drain, oldest first, ``is_rx`` from the firmware's side."""
+        ...
+
+    def close(self) -> None: ...
+
+
+class CanSniffer:
+    """A listening end on a bus; ``direction`` is 'phase' (sim) or 'flags' (SocketCAN)."""
+
+    def __init__(self, port: str, bus: can.BusABC, direction: str, how: str) -> None:
+        self.port = port
+        self.bus = bus
+        self.direction = direction
+        self.how = how
+
+    def drain(self, phase: str) -> list[can.Message]:
+        out = []
+        while True:
+            msg = self.bus.recv(timeout=0)
+            if msg is None:
+                return out
+            if self.direction == "phase":
+                msg.is_rx = phase == "pre"
+            out.append(msg)
+
+    def close(self) -> None:
+        self.bus.shutdown()
+
+
+class _TapEnd:
+    """Stands in for ``target`` as its peer's peer: records, then delivers."""
+
+    def __init__(self, target: MemorySerial, sink: bytearray) -> None:
+        self.target = target
+        self.sink = sink
+
+    @property
+    def is_open(self) -> bool:
+        return self.target.is_open
+
+    @property
+    def unplugged(self) -> bool:
+        return self.target.unplugged
+
+    def _deliver(self, data: bytes) -> None:
+        self.sink += data
+        self.target._deliver(data)
+
+
+class CableTap:
+    """A Y-cable in an in-memory serial line: ``take_rx()`` is what the host end got."""
+
+    how = "tap in the simulated cable"
+
+    def __init__(self, port: str, host: MemorySerial) -> None:
+        device = host.peer
+        if not isinstance(device, MemorySerial):
+            raise TypeError(f"serial port {port!r} has no simulated device at its other end")
+        self.port = port
+        self.host = host
+        self.device = device
+        self._rx = bytearray()
+        self._tx = bytearray()
+        device.peer = _TapEnd(host, self._rx)  # type: ignore[assignment]
+        host.peer = _TapEnd(device, self._tx)  # type: ignore[assignment]
+
+    def take_rx(self) -> bytes:
+        out = bytes(self._rx)
+        self._rx.clear()
+        return out
+
+    def take_tx(self) -> bytes:
+        out = bytes(self._tx)
+        self._tx.clear()
+        return out
+
+    def close(self) -> None:
+        """Take the tap out; the cable works as before."""
+        self.device.peer = self.host
+        self.host.peer = self.device
+
+
+def serial_tap(port: str, obj: Any) -> CableTap | None:
+    if isinstance(obj, MemorySerial) and isinstance(obj.peer, MemorySerial):
+        return CableTap(port, obj)
+    return None
+
+
+def pwm_state(p: PwmOutput) -> list[int | bool]:
+    return [int(p.pulse_ns), int(p.period_ns), bool(p.enabled)]
+
+
+def copy_message(msg: can.Message, is_rx: bool, timestamp: float, channel: str) -> can.Message:
+    m = copy.copy(msg)
+    m.data = bytearray(msg.data)
+    m.is_rx = is_rx
+    m.timestamp = timestamp
+    m.channel = channel
+    return m
