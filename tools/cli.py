@@ -15,6 +15,7 @@ import sys
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "run": ("tools.cmd_run", "run the firmware (simulated robot by default)"),
     "config": ("tools.cmd_config", "show, explain or check the configuration"),
+    "replay": ("tools.cmd_replay", "re-run the firmware against a run log and check it is identical"),
 }
 
 EPILOG = """\
