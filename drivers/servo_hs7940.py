@@ -37,6 +37,7 @@ class ServoConfig:
     speed_deg_per_s: float = field(default=857.0, metadata={"min": 10.0, "max": 5000.0, "unit": "deg/s", "doc": "nominal no-load speed (60 deg in 0.07 s): used to know when a move has finished"})
     safe_stop: Literal["neutral-hold", "neutral-disable"] = field(default="neutral-hold", metadata={"doc": "safe stop: ramp to neutral and keep the pulse, or then stop pulsing (the servo goes limp)"})
     stop_rate_deg_per_s: float = field(default=180.0, metadata={"min": 1.0, "max": 5000.0, "unit": "deg/s", "doc": "how fast the safe stop brings the command back to neutral"})
+    stale_setpoint_ms: float = field(default=100.0, metadata={"min": 1.0, "max": 10000.0, "unit": "ms", "doc": "an ik.setpoint older than this is not followed: the servo holds its last angle (fault, 'hold')"})
     settle_ms: float = field(default=100.0, metadata={"min": 0.0, "max": 5000.0, "unit": "ms", "doc": "hold at neutral this long (plus the travel time) before the stop counts as done"})
 
     def __post_init__(self) -> None:

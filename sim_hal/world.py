@@ -20,6 +20,7 @@ from hal.ports import Ports
 from firmware_py.config import RobotConfig
 from sim_hal.clock import VirtualClock
 from sim_hal.plant_config import PlantConfig, load_plant_config
+from sim_hal import mfc_plant, servo_plant
 
 log = logging.getLogger(__name__)
 _ids = itertools.count(1)
@@ -87,10 +88,12 @@ class SimWorld:
 
 def _build_dolphin(world: SimWorld) -> None:
     """The dolphin's simulated hardware (each device issue adds its part here)."""
+    servo_plant.install(world)  # PWM port 'servo' + the HS-7940TN plant
 
 
 def _build_mfc_fish(world: SimWorld) -> None:
     """The MFC fish's simulated hardware."""
+    mfc_plant.install(world)  # PWM amp1..amp4, ADC strain1/strain2 + amplifiers, bimorphs, gauges
 
 
 _ROBOTS: dict[str, Callable[[SimWorld], None]] = {"dolphin": _build_dolphin, "mfc-fish": _build_mfc_fish}

@@ -70,10 +70,9 @@ def spine_xy(l_mm: ArrayLike, eps1: ArrayLike, eps2: ArrayLike,
     l = np.clip(np.asarray(l_mm, dtype=float), 0.0, geom.length_mm)
     k1 = np.asarray(eps1, dtype=float) / geom.b_mm
     k2 = np.asarray(eps2, dtype=float) / geom.b_mm
-    l, k1, k2 = np.broadcast_arrays(l, k1, k2)
     beta = k1 * L
     cb, sb = np.cos(beta), np.sin(beta)
-    xL, yL = _arc(np.full_like(l, L), k1)
+    xL, yL = _arc(np.asarray(L, dtype=float), k1)
     # segment I
     x1, y1 = _arc(np.minimum(l, L), k1)
     # segment II (straight), and III (arc of bimorph II) in the frame rotated by beta
@@ -85,7 +84,7 @@ def spine_xy(l_mm: ArrayLike, eps1: ArrayLike, eps2: ArrayLike,
     xo = xL + cb * u - sb * v
     yo = yL + sb * u + cb * v
     on_one = l <= L
-    return np.where(on_one, x1, xo), np.where(on_one, y1, yo)
+    return np.where(on_one, x1, xo) + 0.0 * k2, np.where(on_one, y1, yo) + 0.0 * k2  # + 0*k2: the full broadcast shape
 
 
 def rotations_deg(eps1: ArrayLike, eps2: ArrayLike, geom: SpineGeometry = SpineGeometry()) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -1,0 +1,139 @@
+"""The MFC fish's amplifier task: four AMD2012 channels, every pulse through the interlock.
+
+Each activation takes the voltages requested in ``mfc.drive`` and hands each to
+its channel's :class:`~drivers.interlock.AmpInterlock`, the last step before the
+port write. The channels are armed only while the firmware is active and the
+drive command is fresh; otherwise (not active, stopping, a stale or malformed
+command, an error in this task) they are disarmed: they ramp to the safe level
+at the slew limit and hold it. The interlock update runs whatever happened
+before it in this task, so no exception here can stop a ramp. A channel whose
+port refuses a write latches a fault: every channel is disarmed and a safe
+stop is requested. Publishes ``amp.output``.
+"""
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from drivers.amd2012 import AmplifierConfig
+from drivers.interlock import AmpChannelOutput, AmpInterlock
+from firmware_py.profiles.common import BuildContext
+
+log = logging.getLogger(__name__)
+
+CHANNELS = ("amp1", "amp2", "amp3", "amp4")
+
+
+@dataclass(frozen=True, slots=True)
+class AmpOutput:
+    """``amp.output``: what each channel is putting out, and the clamp counts so far."""
+
+    channels: tuple[AmpChannelOutput, ...]
+    clamped_counts: tuple[int, ...]
+    slew_limited_counts: tuple[int, ...]
+    armed: bool
+    all_at_safe_level: bool
+
+
+class AmpTask:
+    name = "amplifier"
+
+    def __init__(self, ctx: BuildContext, cfg: AmplifierConfig, channels: tuple[str, ...] = CHANNELS,
+                 source: str = "mfc.drive") -> None:
+        self.ctx = ctx
+        self.cfg = cfg
+        self.source = source
+        self.interlocks = [AmpInterlock(ch, ctx.ports.pwm(ch), cfg, ctx.ports.clock) for ch in channels]
+        self._stopping = False
+        self._stale = False
+        self.stale_commands = 0
+        self.bad_commands = 0
+        self.task_errors = 0
+
+    # ---- the task --------------------------------------------------------------
+    def run(self, now_ns: int) -> None:
+        requests: list[float | None] = [None] * len(self.interlocks)
+        try:
+            requests = self._requests(now_ns)
+        except Exception as exc:  # noqa: BLE001 - whatever failed, the channels below still ramp to safe
+            self.task_errors += 1
+            self._disarm_all(f"task error: {exc}")
+            self.ctx.supervisor.report("amp-task-error", f"{type(exc).__name__}: {exc}", "safe-stop", source=self.name)
+            requests = [None] * len(self.interlocks)
+        outs = tuple(il.update(r) for il, r in zip(self.interlocks, requests))
+        for o in outs:
+            if o.fault is not None:
+                self._disarm_all(f"{o.channel} fault")
+                self.ctx.supervisor.report(f"amp-fault:{o.channel}", o.fault, "safe-stop", source=self.name)
+        try:
+            self.ctx.topics.publish("amp.output", AmpOutput(
+                channels=outs, clamped_counts=tuple(il.counts["clamped"] for il in self.interlocks),
+                slew_limited_counts=tuple(il.counts["slew_limited"] for il in self.interlocks),
+                armed=any(il.armed for il in self.interlocks), all_at_safe_level=all(o.at_safe_level for o in outs),
+            ), now_ns)
+        except Exception as exc:  # noqa: BLE001 - publishing is not worth a channel
+            self.task_errors += 1
+            log.warning("amp.output not published: %s", exc)
+
+    def _requests(self, now_ns: int) -> list[float | None]:
+        n = len(self.interlocks)
+        if self._stopping or not self.ctx.lifecycle.active:
+            self._disarm_all("not active")
+            return [None] * n
+        s = self.ctx.topics.get(self.source)
+        age_ms = math.inf if s is None else (now_ns - s.t_ns) / 1e6
+        if age_ms > self.cfg.stale_command_ms:
+            if not self._stale:
+                self._stale = True
+                self.stale_commands += 1
+                self._disarm_all("stale command")
+                self.ctx.supervisor.report("amp-command-stale", f"no fresh '{self.source}' for {age_ms:.0f} ms "
+                                           f"(limit {self.cfg.stale_command_ms:g} ms): amplifiers to the safe level",
+                                           "hold", source=self.name)
+            return [None] * n
+        volts = getattr(s.value, "volts", None)
+        if not isinstance(volts, tuple) or len(volts) != n:
+            self.bad_commands += 1
+            self._disarm_all("malformed command")
+            self.ctx.supervisor.report("amp-command-invalid", f"'{self.source}'.volts = {volts!r}, expected {n} numbers",
+                                       "hold", source=self.name)
+            return [None] * n
+        if self._stale:
+            self._stale = False
+            self.ctx.supervisor.clear("amp-command-stale")
+        if self.ctx.supervisor.active("amp-command-invalid"):
+            self.ctx.supervisor.clear("amp-command-invalid")
+        for il in self.interlocks:
+            if not il.armed:
+                il.arm()  # refused while the channel has a latched fault
+        return list(volts)
+
+    def _disarm_all(self, reason: str) -> None:
+        for il in self.interlocks:
+            il.disarm(reason)
+
+    # ---- Actuator ----------------------------------------------------------------
+    def begin_safe_stop(self, reason: str) -> None:
+        log.info("amplifiers: safe stop (%s): ramping to %.0f V", reason, self.cfg.safe_volts)
+        self._stopping = True
+        self._disarm_all(reason)
+
+    def is_safe(self) -> bool:
+        return all(il.at_safe_level and not il.armed for il in self.interlocks)
+
+    def final_state(self) -> dict[str, Any]:
+        chans = {il.channel: {"volts_applied": round(il.volts_applied, 3), "pulse_us": il.timing.counts_to_int_ns(il.cmpa) / 1e3
+                              if il.cmpa is not None else 0.0, "cmpa": il.cmpa, "armed": il.armed,
+                              "at_safe_level": il.at_safe_level, "fault": il.fault} for il in self.interlocks}
+        return {"safe": self.is_safe(), "safe_volts": self.cfg.safe_volts, "channels": chans}
+
+    # ---- Reporter ----------------------------------------------------------------
+    def counters(self) -> dict[str, int]:
+        total: dict[str, int] = {}
+        for il in self.interlocks:
+            for k, v in il.counts.items():
+                total[k] = total.get(k, 0) + v
+        total.update(stale_commands=self.stale_commands, bad_commands=self.bad_commands, task_errors=self.task_errors)
+        return total

@@ -1,0 +1,186 @@
+"""The dolphin's servo task: γ1 setpoint -> HS-7940TN pulse on PWM port ``servo``.
+
+Reads ``ik.setpoint.gamma1_deg``, encodes it (clamped to the servo's travel,
+counted) and writes the pulse; publishes ``servo.output``. A setpoint older
+than ``servo.stale_setpoint_ms`` is not followed: the servo holds its last
+angle and a fault (action ``hold``) is reported until fresh setpoints return.
+Before the first setpoint the servo is held at neutral.
+
+Safe stop (documented choice): the command ramps back to neutral (γ1 = 0, tail
+straight) at ``servo.stop_rate_deg_per_s``; the stop is done once a model of
+the servo (tracking at its nominal speed) has reached neutral and
+``servo.settle_ms`` has passed. With ``safe_stop = "neutral-hold"`` (default) the
+neutral pulse is kept: a known position and torque, the RC fail-safe most
+servos expect. With ``"neutral-disable"`` the pulses then stop and the servo
+goes limp. A PWM servo has no feedback, so "at neutral" is the model's estimate.
+"""
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from drivers.servo_hs7940 import ServoCommandError, ServoConfig, ServoEncoder
+from firmware_py.profiles.common import BuildContext, Parts, task
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class ServoOutput:
+    angle_deg_requested: float
+    angle_deg_applied: float
+    pulse_us: float
+    clamped: bool
+    enabled: bool
+    stale: bool
+
+
+class ServoTask:
+    name = "servo"
+
+    def __init__(self, ctx: BuildContext, cfg: ServoConfig, port: str = "servo", topic: str = "ik.setpoint") -> None:
+        self.ctx = ctx
+        self.cfg = cfg
+        self.topic = topic
+        self.port = ctx.ports.pwm(port)
+        self.encoder = ServoEncoder(cfg)
+        self.command_deg = 0.0
+        self.estimate_deg = 0.0
+        self._started = False
+        self._stopping = False
+        self._last_ns: int | None = None
+        self._neutral_since_ns: int | None = None
+        self._stale = False
+        self.write_errors = 0
+        self.stale_setpoints = 0
+        self.bad_setpoints = 0
+        self._pulse_ns = 0
+
+    # ---- the task --------------------------------------------------------------
+    def run(self, now_ns: int) -> None:
+        dt_s = 0.0 if self._last_ns is None else max(0, now_ns - self._last_ns) / 1e9
+        self._last_ns = now_ns
+        if self._stopping or not self.ctx.lifecycle.active:
+            self._run_stop(now_ns, dt_s)
+        else:
+            self.command_deg = self._setpoint(now_ns)
+        try:
+            pulse = self.encoder.encode(self.command_deg)
+        except ServoCommandError:  # cannot happen (setpoints are checked), but never write garbage
+            pulse = self.encoder.encode(self.estimate_deg)
+        # where the servo is, modelled: it tracks the pulse at its nominal speed
+        step = self.cfg.speed_deg_per_s * dt_s
+        d = pulse.angle_deg_applied - self.estimate_deg
+        self.estimate_deg = (pulse.angle_deg_applied if abs(d) <= step or not self._started
+                             else self.estimate_deg + math.copysign(step, d))
+        if self._stopping and self.cfg.safe_stop == "neutral-disable" and self._settled(now_ns):
+            self._disable()
+        else:
+            self._write(pulse.pulse_ns)
+        self.ctx.topics.publish("servo.output", ServoOutput(
+            angle_deg_requested=pulse.angle_deg_requested, angle_deg_applied=pulse.angle_deg_applied,
+            pulse_us=self._pulse_ns / 1000.0, clamped=pulse.clamped, enabled=self._enabled(), stale=self._stale,
+        ), now_ns)
+
+    def _setpoint(self, now_ns: int) -> float:
+        s = self.ctx.topics.get(self.topic)
+        if s is None:
+            return self.command_deg  # neutral until the first setpoint
+        age_ms = (now_ns - s.t_ns) / 1e6
+        if age_ms > self.cfg.stale_setpoint_ms:
+            if not self._stale:
+                self.stale_setpoints += 1
+                self._stale = True
+                self.ctx.supervisor.report("servo-setpoint-stale", f"no fresh {self.topic} for {age_ms:.0f} ms "
+                                           f"(limit {self.cfg.stale_setpoint_ms:g} ms); holding {self.command_deg:.1f} deg",
+                                           "hold", source=self.name)
+            return self.command_deg
+        if self._stale:
+            self._stale = False
+            self.ctx.supervisor.clear("servo-setpoint-stale")
+        g = getattr(s.value, "gamma1_deg", None)
+        if isinstance(g, bool) or not isinstance(g, (int, float)) or not math.isfinite(g):
+            self.bad_setpoints += 1
+            self.ctx.supervisor.report("servo-setpoint-invalid", f"{self.topic}.gamma1_deg = {g!r}; holding "
+                                       f"{self.command_deg:.1f} deg", "hold", source=self.name)
+            return self.command_deg
+        if self.ctx.supervisor.active("servo-setpoint-invalid"):
+            self.ctx.supervisor.clear("servo-setpoint-invalid")
+        return float(g)  # the encoder clamps it to the travel (and counts)
+
+    def _run_stop(self, now_ns: int, dt_s: float) -> None:
+        self._stopping = True
+        applied = min(max(self.command_deg, self.cfg.min_angle_deg), self.cfg.max_angle_deg)
+        step = self.cfg.stop_rate_deg_per_s * dt_s
+        self.command_deg = 0.0 if abs(applied) <= step else applied - math.copysign(step, applied)
+        if self.command_deg == 0.0 and self.estimate_deg == 0.0:
+            if self._neutral_since_ns is None:
+                self._neutral_since_ns = now_ns
+        else:
+            self._neutral_since_ns = None
+
+    def _settled(self, now_ns: int) -> bool:
+        return self._neutral_since_ns is not None and (now_ns - self._neutral_since_ns) / 1e6 >= self.cfg.settle_ms
+
+    def _write(self, pulse_ns: int) -> None:
+        try:
+            if not self._started:
+                if self.port.period_ns != self.cfg.frame_period_ns:
+                    self.port.set_period_ns(self.cfg.frame_period_ns)
+                self.port.write_pulse_ns(pulse_ns)
+                self.port.enable(True)
+                self._started = True
+            elif pulse_ns != self._pulse_ns or not self.port.enabled:
+                self.port.write_pulse_ns(pulse_ns)
+            self._pulse_ns = pulse_ns
+        except Exception as exc:  # noqa: BLE001 - a failed write: stop safely, the servo holds its last pulse
+            self.write_errors += 1
+            self.ctx.supervisor.report("servo-write-failed", f"PWM write failed: {type(exc).__name__}: {exc}",
+                                       "safe-stop", source=self.name)
+
+    def _disable(self) -> None:
+        try:
+            if self.port.enabled:
+                self.port.enable(False)
+        except Exception as exc:  # noqa: BLE001
+            self.write_errors += 1
+            self.ctx.supervisor.report("servo-write-failed", f"PWM disable failed: {exc}", "log", source=self.name)
+
+    def _enabled(self) -> bool:
+        try:
+            return bool(self.port.enabled)
+        except Exception:  # noqa: BLE001
+            return False
+
+    # ---- Actuator ----------------------------------------------------------------
+    def begin_safe_stop(self, reason: str) -> None:
+        log.info("servo: safe stop (%s): ramping to neutral", reason)
+        self._stopping = True
+
+    def is_safe(self) -> bool:
+        if not self._started:
+            return True  # never pulsed: nothing to bring back
+        if not self._settled(self._last_ns or 0):
+            return False
+        return not self._enabled() if self.cfg.safe_stop == "neutral-disable" else self._pulse_ns == self.encoder.neutral().pulse_ns
+
+    def final_state(self) -> dict[str, Any]:
+        return {"safe": self.is_safe(), "mode": self.cfg.safe_stop, "angle_deg_applied": round(self.command_deg, 3),
+                "pulse_us": self._pulse_ns / 1000.0, "enabled": self._enabled()}
+
+    # ---- Reporter ----------------------------------------------------------------
+    def counters(self) -> dict[str, int]:
+        return {"clamped": self.encoder.clamped, "refused": self.encoder.refused, "bad_setpoints": self.bad_setpoints,
+                "stale_setpoints": self.stale_setpoints, "write_errors": self.write_errors}
+
+
+def install(ctx: BuildContext, parts: Parts) -> ServoTask:
+    """Add the servo task to the dolphin's table (one line in the profile)."""
+    servo = ServoTask(ctx, ctx.config.servo)
+    parts.tasks.append(task(ctx, "servo", servo.run, period_ms=10, priority=40, budget_us=100))
+    parts.actuators.append(servo)
+    parts.reporters.append(servo)
+    parts.objects["servo"] = servo
+    return servo

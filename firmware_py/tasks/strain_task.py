@@ -1,0 +1,92 @@
+"""The MFC fish's strain-gauge task: ADC ``strain1``, ``strain2`` -> ε1, ε2 -> spine shape.
+
+Each activation reads both bridges (volts, 1.65 V = no strain nominally),
+turns them into strains by eq. 9 with the ``[strain]`` gains and offsets, and
+publishes ``mfc.spine``: the strains, each segment's rotation, the spine's
+points (eqs. 5-8) and the tail-tip position and displacement. A reading on a
+rail (outside ``adc_min_v..adc_max_v``) means the bridge is clipped: the value
+is still published, flagged ``railed``. A rotation beyond the model's limit
+(45°) is flagged ``over_limit``. A failed ADC read publishes nothing that tick
+and reports a fault (action ``degrade``) until reads succeed again.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from firmware_py.config.mfc import StrainConfig
+from firmware_py.models.spine import GaugeParams, SpineGeometry, rotations_deg, spine_xy
+from firmware_py.profiles.common import BuildContext
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class MfcSpine:
+    """``mfc.spine``: the spine as the gauges see it (mm, in the head's frame, x along the body)."""
+
+    u1_v: float
+    u2_v: float
+    eps1: float
+    eps2: float
+    rotation1_deg: float
+    rotation2_deg: float
+    tip_x_mm: float
+    tip_y_mm: float  # the tail-tip's lateral displacement
+    tip_heading_deg: float
+    points_mm: tuple[tuple[float, float], ...]
+    railed: bool
+    over_limit: bool
+
+
+def spine_from_gauges(u1_v: float, u2_v: float, cfg: StrainConfig) -> MfcSpine:
+    """The whole computation of one tick, as a function (used by the task and the CLI)."""
+    gauges = GaugeParams(cfg.k1_per_v, cfg.u_off1_v, cfg.k2_per_v, cfg.u_off2_v)
+    geom = SpineGeometry(cfg.segment_mm, cfg.passive_mm, cfg.b_mm)
+    e1, e2 = gauges.strains(u1_v, u2_v)
+    l = np.linspace(0.0, geom.length_mm, cfg.spine_points)
+    x, y = spine_xy(l, e1, e2, geom)
+    r1, r2 = rotations_deg(e1, e2, geom)
+    rail = not (cfg.adc_min_v < u1_v < cfg.adc_max_v and cfg.adc_min_v < u2_v < cfg.adc_max_v)
+    over = bool(abs(r1) > cfg.max_rotation_deg or abs(r2) > cfg.max_rotation_deg)
+    return MfcSpine(
+        u1_v=float(u1_v), u2_v=float(u2_v), eps1=float(e1), eps2=float(e2), rotation1_deg=float(r1),
+        rotation2_deg=float(r2), tip_x_mm=float(x[-1]), tip_y_mm=float(y[-1]), tip_heading_deg=float(r1 + r2),
+        points_mm=tuple((round(float(a), 4), round(float(b), 4)) for a, b in zip(x, y)), railed=rail, over_limit=over,
+    )
+
+
+class StrainTask:
+    name = "strain"
+
+    def __init__(self, ctx: BuildContext, cfg: StrainConfig, ports: tuple[str, str] = ("strain1", "strain2")) -> None:
+        self.ctx = ctx
+        self.cfg = cfg
+        self.adcs = tuple(ctx.ports.adc(p) for p in ports)
+        self.read_errors = 0
+        self.railed = 0
+        self.over_limit = 0
+        self._failing = False
+
+    def run(self, now_ns: int) -> None:
+        try:
+            u1, u2 = (a.read_volts() for a in self.adcs)
+        except Exception as exc:  # noqa: BLE001 - a failed read is a fault, not a crash
+            self.read_errors += 1
+            if not self._failing:
+                self._failing = True
+                self.ctx.supervisor.report("strain-adc", f"gauge read failed: {type(exc).__name__}: {exc}",
+                                           "degrade", source=self.name)
+            return
+        if self._failing:
+            self._failing = False
+            self.ctx.supervisor.clear("strain-adc")
+        spine = spine_from_gauges(u1, u2, self.cfg)
+        self.railed += spine.railed
+        self.over_limit += spine.over_limit
+        self.ctx.topics.publish("mfc.spine", spine, now_ns)
+
+    def counters(self) -> dict[str, int]:
+        return {"read_errors": self.read_errors, "railed": self.railed, "over_limit": self.over_limit}
