@@ -19,6 +19,7 @@ from hal.clock import MonotonicClock
 from hal.ports import Ports
 from firmware_py.config import RobotConfig
 from sim_hal.clock import VirtualClock
+from sim_hal.faults import FaultInjector, FaultPorts
 from sim_hal.plant_config import PlantConfig, load_plant_config
 from sim_hal import mfc_plant, servo_plant
 
@@ -43,11 +44,11 @@ class SimWorld:
         self.clock: VirtualClock | MonotonicClock = (
             MonotonicClock(spin_ns=config.scheduler.spin_us * 1000) if realtime else VirtualClock()
         )
-        self.ports = Ports(self.clock)
+        self.ports: Ports = FaultPorts(self.clock)  # hal Ports whose CAN ends take injected faults
         self.devices: list[SimDevice] = []
         self.can_interface = can_interface
         self.can_channel = can_channel or f"caudal-sim-{next(_ids)}"
-        self.faults: list[Any] = []  # fault injections scheduled on this world
+        self.faults = FaultInjector(self)  # the fault schedule (sim_hal.faults), stepped first
         self._closers: list[Callable[[], None]] = []
         _ROBOTS[self.profile](self)
 
