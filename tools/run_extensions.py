@@ -9,4 +9,5 @@ from __future__ import annotations
 
 EXTENSIONS: list[str] = [
     "tools.run_log",
+    "tools.run_faults",
 ]

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from sim_hal.faults import injections as inj
+from sim_hal.faults.emulators import MotorFault
 from sim_hal.faults.kinds import FaultKind, Param
 from sim_hal.faults.spec import FaultSpecError
 
@@ -45,6 +46,21 @@ KINDS: tuple[FaultKind, ...] = (
               lambda env, p: inj.CanFault(env, p, "error-frames"),
               (Param("rate_hz", float, 100.0, "error frames per second", lo=0.1, hi=10000.0, unit="Hz"), _CAN_PORT),
               main="rate_hz", profiles=("dolphin",), examples=("can-error-frames@3+1", "can-error-frames@3+1:500")),
+    # ---- the motor (its emulator's fault hooks) ----------------------------------------
+    FaultKind("motor-silent", "CAN", "the motor stops answering (dead; with still_acts=1 it still obeys, its TX "
+              "line broken); after D it answers again",
+              lambda env, p: MotorFault(env, p, "silent"),
+              (Param("still_acts", int, 0, "1: the motor still obeys commands, only its replies are lost", lo=0, hi=1),),
+              profiles=("dolphin",), examples=("motor-silent@3+1.5", "motor-silent@3+1:still_acts=1")),
+    FaultKind("motor-delay", "CAN", "every reply from the motor comes MS late",
+              lambda env, p: MotorFault(env, p, "delay"),
+              (Param("ms", float, 20.0, "extra reply delay", lo=0.0, hi=10000.0, unit="ms"),),
+              main="ms", profiles=("dolphin",), examples=("motor-delay@3+1", "motor-delay@3+1:5")),
+    FaultKind("motor-fault-code", "CAN", "the motor latches fault CODE (3 = over-temperature): it turns itself off and "
+              "refuses motion until the firmware clears it",
+              lambda env, p: MotorFault(env, p, "fault-code"),
+              (Param("code", int, 3, "the fault code the motor reports", lo=1, hi=255),),
+              main="code", profiles=("dolphin",), examples=("motor-fault-code@3", "motor-fault-code@3:2")),
     # ---- PWM and ADC ports ------------------------------------------------------------
     FaultKind("pwm-fail", "PWM", "writes to a PWM channel fail (hal.errors.PortWriteError)",
               inj.pwm_fail, (Param("port", str, None, "PWM port (default servo on the dolphin, amp1 on the fish)"),),
