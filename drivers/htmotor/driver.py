@@ -280,9 +280,10 @@ class HtMotor:
                 log.warning("%s: undecodable reply: %s (further ones are counted)", self.where, exc)
             return None
         pending = self._pending[d.code]
-        latency = None
+        latency = tx_ns = None
         if pending:
-            latency = now - pending.popleft()
+            tx_ns = pending.popleft()
+            latency = now - tx_ns
             self.latency.add(latency)
         else:
             self.counts["late_replies"] += 1
@@ -290,16 +291,17 @@ class HtMotor:
         self._last_reply_ns = now
         self._unanswered_since = now if any(self._pending.values()) else None
         self.faults.pop("silent", None)
-        self._update(d.command, d.values, now)
+        self._update(d.command, d.values, now, tx_ns)
         return Reply(d.command, dict(d.values), now, latency)
 
-    def _update(self, command: str, v: Any, now: int) -> None:
+    def _update(self, command: str, v: Any, now: int, tx_ns: int | None) -> None:
         s = self.state
         if command in _POSITION_REPLIES:
             self.state = _replace(s, angle_deg=v["multi_turn_counts"] / self._cpd,
                                   speed_rpm=self._sign * v["speed_rpm"] / self.cfg.gear_ratio,
                                   single_turn_counts=v["single_turn_counts"],
-                                  multi_turn_counts=v["multi_turn_counts"], position_ns=now)
+                                  multi_turn_counts=v["multi_turn_counts"], position_ns=now,
+                                  position_request_ns=tx_ns)
             if command == "motor_off" and self.mode == "off" and self._off_sent_ns is not None:
                 self.off_confirmed = True
         elif command in ("read_status", "clear_faults"):

@@ -41,7 +41,8 @@ class MotorState:
     run_state: int | None = None
     loop_speed_rpm: float | None = None
     origin_ok: bool | None = None
-    position_ns: int | None = None
+    position_ns: int | None = None  # when the latest position reply was read
+    position_request_ns: int | None = None  # when the request it answered was sent
     status_ns: int | None = None
 
 
@@ -70,17 +71,19 @@ class DriverFault:
 class LatencyStats:
     """Reply latencies: count, min, max, mean, and quantiles over the last ``keep`` replies."""
 
-    __slots__ = ("count", "total_ns", "min_ns", "max_ns", "_recent")
+    __slots__ = ("count", "total_ns", "min_ns", "max_ns", "last_ns", "_recent")
 
     def __init__(self, keep: int = 4096) -> None:
         self.count = 0
         self.total_ns = 0
         self.min_ns: int | None = None
         self.max_ns = 0
+        self.last_ns: int | None = None
         self._recent: deque[int] = deque(maxlen=keep)
 
     def add(self, ns: int) -> None:
         self.count += 1
+        self.last_ns = ns
         self.total_ns += ns
         self.max_ns = max(self.max_ns, ns)
         self.min_ns = ns if self.min_ns is None else min(self.min_ns, ns)
