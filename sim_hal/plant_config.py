@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from firmware_py.config.schema import load_section
+from sim_hal.ht_motor_plant import MotorPlantConfig
 from sim_hal.mfc_plant import MfcPlantConfig
 from sim_hal.servo_plant import ServoPlantConfig
 
@@ -16,6 +17,7 @@ from sim_hal.servo_plant import ServoPlantConfig
 @dataclass(frozen=True, slots=True)
 class PlantConfig:
     seed: int = field(default=1, metadata={"min": 0, "max": 2**31 - 1, "doc": "random seed of every noise source (same seed, same run)"})
+    motor: MotorPlantConfig = field(default_factory=MotorPlantConfig)
     servo: ServoPlantConfig = field(default_factory=ServoPlantConfig)
     mfc: MfcPlantConfig = field(default_factory=MfcPlantConfig)
 

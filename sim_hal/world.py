@@ -21,6 +21,7 @@ from firmware_py.config import RobotConfig
 from sim_hal.clock import VirtualClock
 from sim_hal.faults import FaultInjector, FaultPorts
 from sim_hal.plant_config import PlantConfig, load_plant_config
+from sim_hal.ht_motor_emulator import HtMotorEmulator
 from sim_hal import mfc_plant, servo_plant
 
 log = logging.getLogger(__name__)
@@ -89,6 +90,8 @@ class SimWorld:
 
 def _build_dolphin(world: SimWorld) -> None:
     """The dolphin's simulated hardware (each device issue adds its part here)."""
+    world.ports.add("can", "motor", world.open_can)
+    world.add_device(HtMotorEmulator.for_world(world))
     servo_plant.install(world)  # PWM port 'servo' + the HS-7940TN plant
 
 

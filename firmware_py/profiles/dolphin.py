@@ -5,6 +5,7 @@ Task table (priority 0 runs first in a tick):
 ==============  =======  ========  ======  =====================================
 task            period   priority  budget  does
 ==============  =======  ========  ======  =====================================
+motor           2 ms     45        300 us  gamma2 -> HT-S-6025 position on CAN, motor.feedback
 servo           10 ms    40        100 us  gamma1 -> HS-7940TN pulse on PWM 'servo', servo.output
 supervisor      10 ms    200       200 us  watchdogs, faults
 ==============  =======  ========  ======  =====================================
@@ -14,6 +15,7 @@ Rows are added by the parts that exist; ``[tasks.NAME]`` overrides a row.
 from __future__ import annotations
 
 from firmware_py.profiles.common import BuildContext, Parts, task
+from firmware_py.tasks import motor_task
 from firmware_py.tasks import servo_task
 from firmware_py.tasks.supervisor_task import SupervisorTask
 
@@ -23,5 +25,6 @@ def build(ctx: BuildContext) -> Parts:
     sup = SupervisorTask(ctx.topics, ctx.supervisor)
     parts.objects["supervisor"] = sup
     parts.tasks.append(task(ctx, "supervisor", sup.run, period_ms=10, priority=200, budget_us=200))
+    motor_task.install(ctx, parts)  # motor row + actuators/reporters
     servo_task.install(ctx, parts)  # servo row + actuator/reporter
     return parts
