@@ -19,6 +19,7 @@ from hal.config import HalConfig
 from firmware_py.config.schema import ConfigError, field_docs, load_section, to_table
 from firmware_py.config.sections import RobotSection, SchedulerConfig, SupervisorConfig, TaskOverride
 from firmware_py.config.link import MavlinkConfig
+from drivers.htmotor.config import MotorConfig
 from firmware_py.config.mfc import AmplifierConfig, MfcConfig, ServoConfig, StrainConfig
 
 __all__ = ["ConfigError", "RobotConfig", "dump_config", "field_docs", "load_config", "parse_config"]
@@ -32,6 +33,7 @@ class RobotConfig:
     tasks: dict[str, TaskOverride] = field(default_factory=dict)
     hal: HalConfig = field(default_factory=HalConfig)
     mavlink: MavlinkConfig = field(default_factory=MavlinkConfig)
+    motor: MotorConfig = field(default_factory=MotorConfig)
     servo: ServoConfig = field(default_factory=ServoConfig)
     amplifier: AmplifierConfig = field(default_factory=AmplifierConfig)
     mfc: MfcConfig = field(default_factory=MfcConfig)
