@@ -27,6 +27,10 @@ from tools.runlog.taps import CableTap, CanSniffer, CanSource, serial_tap
 log = logging.getLogger(__name__)
 
 
+#: fault kinds whose effect is inside the firmware process (besides the CAN-controller ones, can-*)
+_INSIDE_FAULTS = ("task-overrun",)
+
+
 class _GapDrain:
     """A pseudo-device stepped first in the world: collects what the firmware sent between ticks."""
 
@@ -151,6 +155,9 @@ class RunRecording:
                        "budget_us": t.budget_us} for t in fw.scheduler.tasks],
             "ports": self.notes,
             "pwm_initial": self.rec.initial_pwm,
+            "can_channel_info": {n: str(getattr(fw.ports.can(n), "channel_info", n))
+                                 for k, n in fw.ports.opened() if k == "can"},
+            "serial_baud": {t.port: int(t.host.baudrate) for t in self.rec.serial_taps},
             "config": to_table(fw.config),
             "plant_effective": to_table(plant),
             "complete": False,
@@ -170,8 +177,25 @@ class RunRecording:
         sch.add_after_tick(lambda k, now_ns: self.rec.post(k, now_ns))
         self.fw.parts.closers.insert(0, self.finish)  # closers run in reverse: this one last
 
+    def _unreplayable_faults(self) -> list[str]:
+        """Injected faults that act where no port can record them (inside the CAN controller, the scheduler)."""
+        world = self.session.world
+        scheduled = getattr(getattr(world, "faults", None), "scheduled", None) or []
+        out = []
+        for item in scheduled:
+            name = item.spec.name
+            if item.state != "pending" and (name in _INSIDE_FAULTS or name.startswith("can-")):
+                out.append(item.spec.text)
+        return out
+
     def _outcome(self) -> dict[str, Any]:
         fw = self.fw
+        inside = self._unreplayable_faults()
+        if inside and self.manifest["replayable"]:
+            self.manifest["replayable"] = False
+            self.manifest["not_replayable_because"] = (
+                f"faults {', '.join(inside)} act inside the firmware's CAN controller or scheduler, "
+                "which the log does not record")
         return {
             "complete": True,
             "ticks": self.rec.ticks, "last_tick": self.rec.last_tick,

@@ -37,6 +37,14 @@ class TickRecord:
     timing: list[float | None] | None = None
 
 
+#: what the hardware conditions are when nothing says otherwise (not written until they change)
+_DEFAULT_HW: dict[str, Any] = {"clock_offset_ns": 0}
+
+
+def default_condition(key: str) -> Any:
+    return _DEFAULT_HW.get(key, False)
+
+
 class Sink(Protocol):
     def write(self, rec: TickRecord) -> None: ...
 
@@ -64,6 +72,7 @@ class Recorder:
         self._frames: list[can.Message] = []
         self._rx: dict[str, bytes] = {}
         self._in: dict[str, Any] = {}
+        self._hw: dict[str, Any] = {}
         self._timing = timing
         self._task_totals = self._totals() if timing else []
         self._w_pre = 0.0
@@ -111,7 +120,20 @@ class Recorder:
                 self._adc_last[name] = v
         if adc:
             ins["adc"] = adc
+        hw = {k: v for k, v in self._conditions(now_ns).items() if self._hw.get(k, default_condition(k)) != v}
+        if hw:
+            ins["hw"] = hw
+            self._hw.update(hw)
         self._in = ins
+
+    def _conditions(self, now_ns: int) -> dict[str, Any]:
+        """Hardware conditions a fault can change and the firmware reacts to (replay sets them again)."""
+        out: dict[str, Any] = {"clock_offset_ns": self.fw.ports.clock.now_ns() - now_ns}
+        for tap in self.serial_taps:
+            out[f"serial.{tap.port}.unplugged"] = bool(tap.host.unplugged)
+        for name, port in self.pwm.items():
+            out[f"pwm.{name}.fail_writes"] = bool(getattr(port, "fail_writes", False))
+        return out
 
     def post(self, tick: int, now_ns: int) -> TickRecord | None:
         """The tick's outputs; hands the finished record to the sink."""

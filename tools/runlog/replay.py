@@ -21,14 +21,13 @@ import can
 from hal.ports import Ports
 from firmware_py.config import parse_config
 from firmware_py.firmware import Firmware
-from sim_hal.clock import VirtualClock
 from sim_hal.pwm import RecordingPwm
 from sim_hal.serial_pipe import memory_pair
 from tools.runlog.encode import first_difference
 from tools.runlog.layout import RunLogError
 from tools.runlog.reader import ReadTick, RunLog
 from tools.runlog.recorder import Recorder, TickRecord
-from tools.runlog.replay_ports import ReplayAdc, ReplayBus
+from tools.runlog.replay_ports import ReplayAdc, ReplayBus, ReplayClock
 from tools.runlog.taps import CableTap
 
 
@@ -75,7 +74,8 @@ def _line_difference(rec: dict[str, Any], rep: dict[str, Any]) -> tuple[str, Any
     for name in sorted(set(a_pub) | set(b_pub)):
         a, b = a_pub.get(name), b_pub.get(name)
         if a is None or b is None:
-            return (f"topic {name} published", a is not None, b is not None)
+            said = {True: "published in this tick", False: "not published in this tick"}
+            return (f"topic {name}", said[a is not None], said[b is not None])
         d = first_difference(a[3], b[3])
         if d is not None:
             return (f"topic {name} field {d[0] or '(value)'}", d[1], d[2])
@@ -150,7 +150,7 @@ class CompareSink:
         pass
 
 
-def _ports(log: RunLog, clock: VirtualClock) -> tuple[Ports, dict[str, Any]]:
+def _ports(log: RunLog, clock: ReplayClock) -> tuple[Ports, dict[str, Any]]:
     m = log.manifest
     ports = Ports(clock)
     made: dict[str, Any] = {"can": [], "serial": {}, "pwm": {}, "adc": {}}
@@ -160,11 +160,11 @@ def _ports(log: RunLog, clock: VirtualClock) -> tuple[Ports, dict[str, Any]]:
             raise RunLogError(f"{log.root}: the {kind} port {name} was not recorded ({note.get('why')}); "
                               "it cannot be replayed")
         if kind == "can":
-            bus = ReplayBus(name)
+            bus = ReplayBus(name, channel_info=m.get("can_channel_info", {}).get(name))
             ports.provide("can", name, bus)
             made["can"].append(bus)
         elif kind == "serial":
-            device, host = memory_pair(name)
+            device, host = memory_pair(name, int(m.get("serial_baud", {}).get(name, 9600)))
             ports.provide("serial", name, host)
             made["serial"][name] = (device, host)
         elif kind == "pwm":
@@ -183,6 +183,21 @@ def _ports(log: RunLog, clock: VirtualClock) -> tuple[Ports, dict[str, Any]]:
     return ports, made
 
 
+def _set_condition(key: str, v: Any, clock: ReplayClock, made: dict[str, Any]) -> None:
+    """Put a recorded hardware condition (a fault's effect) on the replay ports."""
+    if key == "clock_offset_ns":
+        clock.offset_ns = int(v)
+        return
+    kind, name, what = key.split(".", 2)
+    if kind == "serial" and what == "unplugged":
+        host = made["serial"][name][1]
+        host.unplug() if v else host.replug()
+    elif kind == "pwm" and what == "fail_writes":
+        made["pwm"][name].fail_writes = bool(v)
+    else:
+        raise RunLogError(f"the recording has a hardware condition {key!r} this replay does not know; upgrade caudal")
+
+
 def _stop_plan(m: dict[str, Any]) -> tuple[int | None, str | None]:
     """(tick at which the safe stop began, its reason), or (None, None) when the run never stopped."""
     stop = m.get("stop")
@@ -196,7 +211,7 @@ def replay(root: str | Path, on_progress: Any = None) -> ReplayResult:
     log = RunLog(root)
     m = log.manifest
     cfg = parse_config(m["config"])
-    clock = VirtualClock(start_ns=int(m.get("clock_ns_at_start", 0)))
+    clock = ReplayClock(start_ns=int(m.get("clock_ns_at_start", 0)))
     ports, made = _ports(log, clock)
     fw = Firmware(cfg, ports, m["profile"])
     sink = CompareSink(log.records())
@@ -219,6 +234,8 @@ def replay(root: str | Path, on_progress: Any = None) -> ReplayResult:
             for f in exp.frames:
                 if f.is_rx and str(f.channel) in buses:
                     buses[str(f.channel)].offer(f)
+            for key, v in exp.data.get("hw", {}).items():
+                _set_condition(key, v, clock, made)
             for name, data in exp.rx.items():
                 made["serial"][name][0].write(data)
             for name, v in exp.data.get("adc", {}).items():

@@ -16,19 +16,21 @@ import can
 
 from hal.adc import AnalogInput
 from hal.errors import HalError
+from sim_hal.clock import VirtualClock
 
 
 class ReplayBus(can.BusABC):
     """A CAN bus whose far end is a recording."""
 
-    def __init__(self, channel: str, **kwargs: Any) -> None:
+    def __init__(self, channel: str, channel_info: str | None = None, **kwargs: Any) -> None:
         self.port = channel
         self.how = "replayed from can.log"
         self._pending: deque[can.Message] = deque()
         self._journal: list[can.Message] = []
         self.sent = 0
         super().__init__(channel=channel, **kwargs)
-        self.channel_info = f"replay of CAN port {channel}"
+        # the recorded port's description: the firmware puts it in its messages
+        self.channel_info = channel_info or f"replay of CAN port {channel}"
 
     def offer(self, msg: can.Message) -> None:
         """Make a recorded frame available to ``recv`` (and to the journal, as received)."""
@@ -75,3 +77,14 @@ class ReplayAdc(AnalogInput):
         if v is None:
             raise HalError(f"ADC '{self.name}': the recording has no reading for this tick")
         return float(v)
+
+
+class ReplayClock(VirtualClock):
+    """The virtual clock, plus the recorded offset a stalled clock had (fault ``clock-stall``)."""
+
+    def __init__(self, start_ns: int = 0) -> None:
+        super().__init__(start_ns)
+        self.offset_ns = 0
+
+    def now_ns(self) -> int:
+        return super().now_ns() + self.offset_ns
