@@ -189,7 +189,7 @@ class HtMotor:
         for _ in range(_MAX_FRAMES_PER_POLL):
             try:
                 msg = self.bus.recv(timeout=0)
-            except (can.CanError, OSError) as exc:
+            except (can.CanError, OSError, ValueError) as exc:  # ValueError: a closed socket
                 self._bus_fault(f"receiving from {self.where} failed ({exc})")
                 break
             if msg is None:
@@ -219,7 +219,7 @@ class HtMotor:
                     "the wiring (CAN_H/CAN_L, 120 ohm termination at both ends) and that the motor is powered")
             try:
                 msg = self.bus.recv(timeout=min(left, 0.005))
-            except (can.CanError, OSError) as exc:
+            except (can.CanError, OSError, ValueError) as exc:  # ValueError: a closed socket
                 raise MotorBusError(f"receiving from {self.where} failed ({exc}): {self._bus_fix()}") from exc
             if msg is not None:
                 r = self._handle(msg, self.clock.now_ns())
@@ -241,7 +241,7 @@ class HtMotor:
         now = self.clock.now_ns()
         try:
             self.bus.send(msg)
-        except (can.CanError, OSError) as exc:
+        except (can.CanError, OSError, ValueError) as exc:  # ValueError: a closed socket
             detail = f"sending {command} to {self.where} failed ({exc})"
             self._bus_fault(detail)
             raise MotorBusError(f"{detail}: {self._bus_fix()}") from exc
