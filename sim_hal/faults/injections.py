@@ -35,15 +35,17 @@ class LineFault:
             raise FaultSpecError(f"dir = {direction!r} is not allowed: rx (device to firmware), tx or both")
         self.target, host = _port(env, "serial", port, ("imu_peduncle", "imu_fluke", "radio"))
         host, dev = cable_ends(host, self.target)
-        ends = {"rx": [dev], "tx": [host], "both": [dev, host]}[direction]
+        self.host, self.dev = host, dev
+        # (sending end, receiving end) of each direction the fault acts on
+        ends = {"rx": [(dev, host)], "tx": [(host, dev)], "both": [(dev, host), (host, dev)]}[direction]
         self._taps: list[tuple[CableTap, LineEffect]] = []
         self._ends = ends
         self._make = make
         self.effects: list[Any] = []
 
     def apply(self, now_ns: int) -> None:
-        for end in self._ends:
-            effect = self._make(end)
+        for end, other in self._ends:
+            effect = self._make(end, other)
             tap = CableTap.on(end)
             tap.effects.append(effect)
             self._taps.append((tap, effect))
@@ -67,16 +69,16 @@ class LineFault:
 
 
 def line_drop(env: FaultEnv, p: dict[str, Any]) -> LineFault:
-    return LineFault(env, p["port"], p["dir"], lambda end: DropBytes(p["p"], env.rng))
+    return LineFault(env, p["port"], p["dir"], lambda end, other: DropBytes(p["p"], env.rng))
 
 
 def line_corrupt(env: FaultEnv, p: dict[str, Any]) -> LineFault:
-    return LineFault(env, p["port"], p["dir"], lambda end: CorruptBytes(p["p"], env.rng))
+    return LineFault(env, p["port"], p["dir"], lambda end, other: CorruptBytes(p["p"], env.rng))
 
 
 class GarbageFault(LineFault):
     def __init__(self, env: FaultEnv, p: dict[str, Any]) -> None:
-        super().__init__(env, p["port"], p["dir"], lambda end: GarbageBursts(p["bytes"], env.rng))
+        super().__init__(env, p["port"], p["dir"], lambda end, other: GarbageBursts(p["bytes"], env.rng))
         self.every_ns = round(p["every_ms"] * 1e6)
         self._next_ns = 0
 
@@ -96,15 +98,14 @@ class WrongBaudFault(LineFault):
     """The device end runs at another baud rate (a JY901 reset to its default, say)."""
 
     def __init__(self, env: FaultEnv, p: dict[str, Any]) -> None:
+        self._rng = env.rng
         super().__init__(env, p["port"], "both", self._effect)
-        host, dev = cable_ends(env.world.ports.serial(self.target), self.target)
-        self._host, self._dev, self._rng = host, dev, env.rng
-        self.baud = p["baud"] or (115200 if host.baudrate != 115200 else 9600)
-        self._saved = dev.baudrate
+        self._host, self._dev = self.host, self.dev
+        self.baud = p["baud"] or (115200 if self.host.baudrate != 115200 else 9600)
+        self._saved = self.dev.baudrate
 
-    def _effect(self, end: Any) -> WrongBaud:
-        peer = end.peer
-        return WrongBaud(lambda: end.baudrate, lambda: peer.baudrate, self._rng)
+    def _effect(self, end: Any, other: Any) -> WrongBaud:
+        return WrongBaud(lambda: end.baudrate, lambda: other.baudrate, self._rng)
 
     def apply(self, now_ns: int) -> None:
         self._saved = self._dev.baudrate

@@ -128,8 +128,16 @@ class WrongBaud:
 
 
 def cable_ends(port: object, port_name: str) -> tuple[MemorySerial, MemorySerial]:
-    """(firmware end, device end) of the in-memory cable behind ``port``."""
-    if not isinstance(port, MemorySerial) or port.peer is None:
+    """(firmware end, device end) of the in-memory cable behind ``port``.
+
+    A recorder's Y-cable between the ends (``caudal run --log``) is looked
+    through: faults act where the device's bytes leave it, so the recording
+    holds what the firmware received.
+    """
+    peer = getattr(port, "peer", None)
+    while peer is not None and not isinstance(peer, MemorySerial):
+        peer = getattr(peer, "target", None)
+    if not isinstance(port, MemorySerial) or peer is None:
         raise TypeError(f"serial port '{port_name}' is {type(port).__name__}, not an in-memory cable; "
                         "line faults are injected on the lockstep simulator's cables (caudal run --hal sim)")
-    return port, port.peer
+    return port, peer
