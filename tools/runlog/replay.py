@@ -128,7 +128,6 @@ class CompareSink:
         if exp.tick != rec.tick:
             self._differ(rec.tick, t, "tick number", exp.tick, rec.tick)
             return
-        self.ticks += rec.tick is not None
         if exp.line != rec.line:
             what, a, b = _line_difference(exp.data, data)
             self._differ(rec.tick, t, what, a, b)
@@ -145,6 +144,7 @@ class CompareSink:
                     self._differ(rec.tick, t, f"serial {name} {direction} bytes", a.hex(" "), b.hex(" "))
                     return
                 self.serial_bytes += len(a)
+        self.ticks += rec.tick is not None
 
     def close(self) -> None:
         pass

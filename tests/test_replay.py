@@ -1,0 +1,144 @@
+"""caudal replay DIR: identical when nothing changed, the first difference when something did."""
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from tools.runlog.reader import RunLog
+from tools.runlog.replay import replay
+
+from conftest import caudal_cmd
+
+
+def _record(d: Path, *extra: str, duration: str = "0.4") -> dict:
+    out = subprocess.run([*caudal_cmd(), "run", "--duration", duration, "--log", str(d), "--json", "--no-progress",
+                          *extra], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
+def _replay_cli(d: Path, *extra: str) -> subprocess.CompletedProcess:
+    return subprocess.run([*caudal_cmd(), "replay", str(d), "--no-progress", *extra],
+                          capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("replay") / "run"
+    _record(d)
+    return d
+
+
+def test_replay_of_an_untouched_log_is_identical(recorded):
+    out = _replay_cli(recorded, "--json")
+    assert out.returncode == 0, out.stderr
+    r = json.loads(out.stdout)
+    m = json.loads((recorded / "manifest.json").read_text())
+    assert r["identical"] is True and r["difference"] is None
+    assert r["ticks"] == r["recorded_ticks"] == m["ticks"]
+    assert r["can_frames"] == m["can_frames"] > 0
+    human = _replay_cli(recorded)
+    assert human.returncode == 0 and human.stdout.startswith("replay: identical:")
+
+
+def _copy(src: Path, dst: Path) -> Path:
+    shutil.copytree(src, dst)
+    return dst
+
+
+def _tick_of_frame(d: Path, index: int) -> int:
+    """The tick whose frames include can.log line ``index`` (0-based)."""
+    seen = 0
+    for t in RunLog(d).ticks():
+        seen += t.get("can", 0)
+        if seen > index:
+            return t["k"]
+    raise AssertionError("frame index past the log")
+
+
+def test_a_changed_input_frame_shows_as_the_first_difference(recorded, tmp_path):
+    d = _copy(recorded, tmp_path / "in")
+    lines = (d / "can.log").read_text().splitlines()
+    # a position reply the firmware received, in the middle of the run: make the motor report 90 degrees
+    idx = next(i for i, ln in enumerate(lines) if i > len(lines) // 2 and ln.endswith(" R") and " 2F1#" in ln)
+    head, _ = lines[idx].split("#")
+    lines[idx] = head + "#0010000000100000 R"
+    (d / "can.log").write_text("\n".join(lines) + "\n")
+    out = _replay_cli(d)
+    assert out.returncode == 1, out.stdout + out.stderr
+    assert "first difference at tick" in out.stdout and "motor.feedback" in out.stdout
+    r = replay(d)
+    arrived = _tick_of_frame(d, idx)
+    period = next(t["period_ms"] for t in json.loads((d / "manifest.json").read_text())["tasks"] if t["name"] == "motor")
+    # the motor task reads it at its next run: within one period of its arrival
+    assert arrived <= r.difference.tick <= arrived + round(period)
+    assert r.ticks == r.difference.tick
+
+
+def test_a_changed_output_names_topic_field_and_values(recorded, tmp_path):
+    d = _copy(recorded, tmp_path / "out")
+    rows = (d / "ticks.jsonl").read_text().splitlines()
+    k = next(i for i, ln in enumerate(rows) if i > 100 and '"motor.feedback"' in ln)
+    t = json.loads(rows[k])
+    pub = next(p for p in t["pub"] if p[0] == "motor.feedback")
+    pub[3]["speed_rpm"] = 1234.5
+    rows[k] = json.dumps(t, separators=(",", ":"))
+    (d / "ticks.jsonl").write_text("\n".join(rows) + "\n")
+    r = replay(d)
+    assert not r.identical
+    assert r.difference.tick == t["k"]
+    assert r.difference.what == "topic motor.feedback field speed_rpm"
+    assert r.difference.recorded == 1234.5 and r.difference.replayed != 1234.5
+    assert r.ticks == t["k"]  # every tick before it was identical
+
+
+def test_a_log_cut_by_a_crash_replays_up_to_its_last_complete_tick(recorded, tmp_path):
+    d = _copy(recorded, tmp_path / "cut")
+    data = (d / "ticks.jsonl").read_bytes()
+    cut = data.index(b"\n", len(data) // 2) + 10  # ten bytes into the next line
+    (d / "ticks.jsonl").write_bytes(data[:cut])
+    m = json.loads((d / "manifest.json").read_text())
+    for key in ("ticks", "last_tick", "stop", "stop_signal", "stop_tick", "faults", "can_frames", "wall_s"):
+        m.pop(key, None)
+    m["complete"] = False  # as a SIGKILL leaves it
+    (d / "manifest.json").write_text(json.dumps(m))
+    r = replay(d)
+    assert r.identical, r.difference and r.difference.describe()
+    assert r.truncated and r.ticks == data[:cut].count(b"\n")
+
+
+def test_a_safe_stop_asked_by_a_fault_replays_at_the_same_tick(tmp_path):
+    d = tmp_path / "silent"
+    summary = _record(d, "--fault", "motor-silent@0.1")
+    assert any(f["name"] == "motor-silent" for f in summary["faults"])
+    r = replay(d)
+    assert r.identical, r.difference and r.difference.describe()
+    stop_ticks = [t["k"] for t in RunLog(d).ticks() if t.get("life") == "stopping"]
+    assert stop_ticks and stop_ticks[0] < summary["ticks"]
+
+
+def test_a_fault_inside_the_can_controller_makes_the_log_not_replayable(tmp_path):
+    d = tmp_path / "busoff"
+    _record(d, "--fault", "can-bus-off@0.1+0.1")
+    m = json.loads((d / "manifest.json").read_text())
+    assert m["replayable"] is False and "can-bus-off" in m["not_replayable_because"]
+    out = _replay_cli(d)
+    assert out.returncode == 2 and "not replayable" in out.stderr and "--force" in out.stderr
+    forced = _replay_cli(d, "--force")
+    assert forced.returncode == 1 and "first difference" in forced.stdout
+
+
+def test_a_real_time_log_is_refused(tmp_path):
+    d = tmp_path / "rt"
+    _record(d, "--realtime", duration="0.05")
+    out = _replay_cli(d)
+    assert out.returncode == 2 and "real time" in out.stderr
+
+
+def test_replay_of_something_that_is_not_a_log(tmp_path):
+    out = _replay_cli(tmp_path)
+    assert out.returncode == 2 and "not a run log" in out.stderr

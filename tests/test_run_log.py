@@ -1,0 +1,206 @@
+"""caudal run --log DIR: what a run log holds, that other tools read it, and that a kill loses nothing."""
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import can
+import pytest
+
+from firmware_py.config import load_config
+from sim_hal.serial_pipe import memory_pair
+from tools.cli import main as cli_main
+from tools.runlog.attach import record_session
+from tools.runlog.encode import dumps, encode_value
+from tools.runlog.layout import RunLogError
+from tools.runlog.reader import RunLog
+from tools.runlog.taps import CableTap
+from tools.runner import open_session
+
+from conftest import caudal_cmd
+
+
+def _run_log(tmp_path: Path, name: str = "log", duration: str = "0.3", *extra: str) -> tuple[Path, dict]:
+    d = tmp_path / name
+    out = subprocess.run([*caudal_cmd(), "run", "--duration", duration, "--log", str(d), "--json",
+                          "--no-progress", *extra], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    return d, json.loads(out.stdout)
+
+
+@pytest.fixture(scope="module")
+def dolphin_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    return _run_log(tmp_path_factory.mktemp("runlog"))
+
+
+def test_log_has_the_manifest_config_and_every_tick(dolphin_log):
+    d, summary = dolphin_log
+    m = json.loads((d / "manifest.json").read_text())
+    assert m["complete"] is True and m["profile"] == "dolphin" and m["hal"] == "sim"
+    assert m["seed"] == 1 and m["lockstep"] is True and m["replayable"] is True
+    assert {"python", "caudal", "python-can", "numpy"} <= set(m["versions"])
+    assert m["ticks"] == summary["ticks"] == summary["log"]["ticks"]
+    assert "motor" in {t["name"] for t in m["tasks"]}
+    assert (d / "config.toml").read_text().strip(), "the effective configuration is written"
+    assert load_config(d / "config.toml").robot.profile == "dolphin"
+    ticks = [t for t in RunLog(d).ticks() if t["k"] is not None]
+    assert [t["k"] for t in ticks] == list(range(summary["ticks"]))
+    assert ticks[-1].get("life") == "stopping" or any(t.get("life") == "stopping" for t in ticks)
+
+
+def test_can_log_is_python_can_readable_with_both_directions(dolphin_log):
+    d, summary = dolphin_log
+    frames = list(can.LogReader(str(d / "can.log")))
+    assert len(frames) == summary["log"]["can_frames"] > 0
+    tx = [f for f in frames if not f.is_rx]
+    rx = [f for f in frames if f.is_rx]
+    assert tx and rx, "the firmware's requests (T) and the motor's replies (R) are both there"
+    motor_id = 1
+    assert all(f.arbitration_id & 0xF == motor_id for f in frames)  # id = command << 4 | motor id
+    assert {f.channel for f in frames} == {"motor"}
+    # the first frame of the run is a request the firmware sent, its reply comes one tick later
+    assert not frames[0].is_rx
+    m = json.loads((d / "manifest.json").read_text())
+    assert frames[0].timestamp == pytest.approx(m["can_log_epoch_s"], abs=1e-6)
+
+
+def test_can_log_converts_with_python_can_and_can_utils(dolphin_log, tmp_path):
+    d, summary = dolphin_log
+    blf = tmp_path / "run.blf"
+    subprocess.run([sys.executable, "-m", "can.logconvert", str(d / "can.log"), str(blf)], check=True, timeout=60)
+    assert sum(1 for _ in can.LogReader(str(blf))) == summary["log"]["can_frames"]
+    log2asc = shutil.which("log2asc")
+    if log2asc is None:
+        pytest.skip("can-utils' log2asc is not installed (apt-get install can-utils)")
+    asc = tmp_path / "run.asc"
+    subprocess.run([log2asc, "-I", str(d / "can.log"), "-O", str(asc), "motor"], check=True, timeout=60)
+    lines = [ln for ln in asc.read_text().splitlines() if " Rx " in ln or " Tx " in ln]
+    assert len(lines) == summary["log"]["can_frames"]
+    assert asc.read_text().count("base hex") == 1  # one header: the times are epoch seconds as can-utils want
+
+
+def test_ticks_hold_every_topic_publication_with_its_value():
+    cfg = load_config()
+    s = open_session(cfg)
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        rec = record_session(s, Path(tmp) / "log")
+        try:
+            s.firmware.run(0.2)
+            snapshot = s.firmware.topics.snapshot()
+        finally:
+            rec.close()
+            s.close()
+        last: dict[str, list] = {}
+        for t in RunLog(Path(tmp) / "log").ticks():
+            for name, seq, t_ns, value in t.get("pub", ()):
+                last[name] = [seq, t_ns, value]
+        assert set(last) == set(snapshot)
+        for name, sample in snapshot.items():
+            assert last[name] == json.loads(dumps([sample.seq, sample.t_ns, encode_value(sample.value)])), name
+
+
+def test_two_runs_write_the_same_ticks(tmp_path):
+    a, _ = _run_log(tmp_path, "a")
+    b, _ = _run_log(tmp_path, "b")
+    assert (a / "ticks.jsonl").read_bytes() == (b / "ticks.jsonl").read_bytes()
+    strip = lambda p: [ln.split(" ", 1)[1] for ln in p.read_text().splitlines()]  # noqa: E731 - drop the times
+    assert strip(a / "can.log") == strip(b / "can.log")
+
+
+def test_refuses_a_directory_that_is_not_empty(tmp_path):
+    d = tmp_path / "used"
+    d.mkdir()
+    (d / "something").write_text("x")
+    out = subprocess.run([*caudal_cmd(), "run", "--duration", "0.01", "--log", str(d), "--no-progress"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert "already holds files" in out.stderr and "new directory" in out.stderr
+    assert (d / "something").read_text() == "x"
+
+
+def _start_forever(d: Path) -> subprocess.Popen:
+    return subprocess.Popen([*caudal_cmd(), "run", "--duration", "0", "--log", str(d), "--no-progress", "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_ticks(d: Path, n: int, proc: subprocess.Popen, timeout_s: float = 90.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        p = d / "ticks.jsonl"
+        if p.exists() and p.read_bytes().count(b"\n") >= n:
+            return
+        assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+        time.sleep(0.05)
+    proc.kill()
+    raise AssertionError(f"no {n} ticks in {d} after {timeout_s} s")
+
+
+def test_sigkill_loses_nothing_already_flushed(tmp_path):
+    d = tmp_path / "killed"
+    proc = _start_forever(d)
+    try:
+        _wait_for_ticks(d, 300, proc)
+        before = (d / "ticks.jsonl").read_bytes()
+        complete_before = before[: before.rfind(b"\n") + 1].count(b"\n")
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    log = RunLog(d)
+    assert log.manifest["complete"] is False
+    recs = list(log.records())  # every complete tick with its frames and bytes: no damage
+    assert len(recs) >= complete_before
+    assert [r.tick for r in recs] == list(range(len(recs)))
+    frames = sum(len(r.frames) for r in recs)
+    assert frames > 0 and frames <= sum(1 for _ in can.LogReader(str(d / "can.log")))
+
+
+def test_sigterm_stops_safely_and_completes_the_log(tmp_path):
+    d = tmp_path / "termed"
+    proc = _start_forever(d)
+    try:
+        _wait_for_ticks(d, 300, proc)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    summary = json.loads(out)
+    m = json.loads((d / "manifest.json").read_text())
+    assert m["complete"] is True and m["stop_signal"] == "SIGTERM" and m["stop"]["reason"] == "SIGTERM"
+    assert m["ticks"] == summary["ticks"]
+    assert not RunLog(d).truncated
+
+
+def test_cable_tap_records_what_each_end_delivered():
+    device, host = memory_pair("imu")
+    tap = CableTap("imu", host)
+    device.write(b"\x55\x53abc")
+    host.write(b"\xff\xaa\x69")
+    assert host.read(host.in_waiting) == b"\x55\x53abc"
+    assert device.read(device.in_waiting) == b"\xff\xaa\x69"
+    assert tap.take_rx() == b"\x55\x53abc" and tap.take_tx() == b"\xff\xaa\x69"
+    host.unplug()
+    device.write(b"lost")  # an unplugged cable delivers nothing, so nothing is recorded
+    assert tap.take_rx() == b""
+    tap.close()
+    assert device.peer is host and host.peer is device
+
+
+def test_reader_refuses_what_is_not_a_run_log(tmp_path):
+    with pytest.raises(RunLogError, match="not a run log"):
+        RunLog(tmp_path)
+
+
+def test_log_option_in_process(tmp_path, capsys):
+    d = tmp_path / "inproc"
+    assert cli_main(["run", "--duration", "0.05", "--log", str(d), "--json", "--no-progress"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["log"]["dir"] == str(d) and out["log"]["replayable"] is True
