@@ -15,6 +15,8 @@ import sys
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "run": ("tools.cmd_run", "run the firmware (simulated robot by default)"),
     "config": ("tools.cmd_config", "show, explain or check the configuration"),
+    "kin": ("tools.cmd_kin", "tail kinematics: pose and drive angles for (theta, phi) or (gamma1, gamma2)"),
+    "cpg": ("tools.cmd_cpg", "run the CPG alone and measure its swing (amplitude, direction, frequency, lag)"),
     "replay": ("tools.cmd_replay", "re-run the firmware against a run log and check it is identical"),
 }
 

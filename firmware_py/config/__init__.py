@@ -21,6 +21,7 @@ from firmware_py.config.sections import RobotSection, SchedulerConfig, Superviso
 from firmware_py.config.link import MavlinkConfig
 from drivers.htmotor.config import MotorConfig
 from firmware_py.config.mfc import AmplifierConfig, MfcConfig, ServoConfig, StrainConfig
+from firmware_py.config.control import CpgConfig, IkConfig, KinematicsConfig
 
 __all__ = ["ConfigError", "RobotConfig", "dump_config", "field_docs", "load_config", "parse_config"]
 
@@ -38,6 +39,9 @@ class RobotConfig:
     amplifier: AmplifierConfig = field(default_factory=AmplifierConfig)
     mfc: MfcConfig = field(default_factory=MfcConfig)
     strain: StrainConfig = field(default_factory=StrainConfig)
+    kinematics: KinematicsConfig = field(default_factory=KinematicsConfig)
+    cpg: CpgConfig = field(default_factory=CpgConfig)
+    ik: IkConfig = field(default_factory=IkConfig)
     # [plant.*] belongs to the simulated hardware; sim_hal validates it.
     plant: dict[str, Any] = field(default_factory=dict)
 

@@ -5,6 +5,8 @@ Task table (priority 0 runs first in a tick):
 ==============  =======  ========  ======  =====================================
 task            period   priority  budget  does
 ==============  =======  ========  ======  =====================================
+cpg             1 ms     10        100 us  Hopf CPG (eq. 8) -> cpg.output xi1/xi2 deg
+ik              1 ms     11        100 us  xi -> gamma1/gamma2 (eq. 6), clamped -> ik.setpoint
 motor           2 ms     45        300 us  gamma2 -> HT-S-6025 position on CAN, motor.feedback
 servo           10 ms    40        100 us  gamma1 -> HS-7940TN pulse on PWM 'servo', servo.output
 supervisor      10 ms    200       200 us  watchdogs, faults
@@ -15,6 +17,7 @@ Rows are added by the parts that exist; ``[tasks.NAME]`` overrides a row.
 from __future__ import annotations
 
 from firmware_py.profiles.common import BuildContext, Parts, task
+from firmware_py.tasks import cpg_task, ik_task
 from firmware_py.tasks import motor_task
 from firmware_py.tasks import servo_task
 from firmware_py.tasks.supervisor_task import SupervisorTask
@@ -25,6 +28,8 @@ def build(ctx: BuildContext) -> Parts:
     sup = SupervisorTask(ctx.topics, ctx.supervisor)
     parts.objects["supervisor"] = sup
     parts.tasks.append(task(ctx, "supervisor", sup.run, period_ms=10, priority=200, budget_us=200))
+    cpg_task.install(ctx, parts)  # cpg row + reporter; parts.objects['cpg'].set_command for the link
+    ik_task.install(ctx, parts)  # ik row + reporter (clamp counters)
     motor_task.install(ctx, parts)  # motor row + actuators/reporters
     servo_task.install(ctx, parts)  # servo row + actuator/reporter
     return parts

@@ -1,0 +1,1 @@
+"""Pure models of the robots (no I/O): tail kinematics, the CPG, drive signals."""

@@ -1,0 +1,224 @@
+"""The dolphin's central pattern generator: two coupled Hopf oscillators (seed 000 eq. 8, SPEC §3).
+
+State ``z_i = x_i + i y_i`` in degrees, output ``xi_i = k y_i + bias_i``: ``xi1`` is the
+yaw-plane and ``xi2`` the pitch-plane component of the swing (``xi1 = theta cos phi``,
+``xi2 = theta sin phi``). A :class:`CpgCommand` asks for frequency ``f``, swing
+amplitude ``A`` in direction ``phi_d``, phase lag ``L`` of oscillator 2 behind
+oscillator 1 (0 = planar, +-90 = ellipse) and a bias per oscillator. With
+``a1 = A cos(phi_d)/k`` and ``a2 = A sin(phi_d)/k`` its limit cycle is
+``z1 = a1 exp(i w t)``, ``z2 = a2 exp(i (w t - L))``, ``m_i = a_i**2``.
+
+Each oscillator keeps eq. 8's own dynamics ``dz_i/dt = (m_i - |z_i|^2 + i w) z_i``;
+the coupling is selectable:
+
+* ``"seed"``: eq. 8 as printed: ``h1 (x1 cos L + y1 sin L)`` into dx2/dt and
+  ``h2 (x2 sin L + y2 cos L)`` into dy1/dt (missing neighbours of the open chain are
+  zero), ``L`` += 180 deg when ``a1 a2 < 0``, h in 1/s. Commands apply at once. It
+  pulls the amplitudes: 30 deg yaw-only at 1 Hz swings ~31 deg yaw and ~10 deg pitch.
+* ``"default"``: each oscillator relaxes toward its commanded place on a shared phase,
+  ``kappa_i (alpha_i U - z_i)``, with complex amplitudes ``alpha1 = a1``,
+  ``alpha2 = a2 exp(-iL)``, ``U`` the unit phasor of ``conj(alpha1) z1 + conj(alpha2) z2``
+  (phase 0 at rest) and ``kappa_i = h_i f``: the weights are per cycle, an error
+  shrinks by exp(-h_i) each cycle at any frequency. The term vanishes on the commanded
+  limit cycle, so it cannot pull the amplitudes. A new command does not jump the
+  targets: the alphas (and with them ``m_i = |alpha_i|^2``) move along a straight line
+  in the complex plane over ``transition_cycles`` cycles, after being given the common
+  phase closest to the current ones. A component that changes sign therefore passes
+  through zero amplitude instead of having its own Hopf term (stiffness 2 m_i, up to
+  ~200/s in degrees) hold it in antiphase, where a phase coupling has no grip.
+
+Integration (:meth:`HopfCpg.step`): a Strang splitting per substep of at most
+``max_substep_s``: half a coupling step, the oscillators' own flow solved exactly
+(rotation by ``w h``; ``|z|^2`` in closed form), half a coupling step. It is stable at
+any step, and under the default coupling the commanded limit cycle is exactly
+invariant, so the tick rate changes neither amplitude nor phase. Commands change the
+dynamics, never the state, so the output never steps; biases move at most
+``bias_slew_dps``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+from firmware_py.models.cpg_command import CpgCommand, CpgCommandError, CpgLimits, check_command
+
+__all__ = ["COUPLINGS", "CpgCommand", "CpgCommandError", "CpgLimits", "CpgParams", "HopfCpg", "check_command"]
+
+Coupling = Literal["default", "seed"]
+COUPLINGS: tuple[str, ...] = ("default", "seed")
+_SEED_KICK_DEG = 0.1  # eq. 8 with the seed coupling has the origin as a fixed point: start off it (x only, output stays 0)
+
+
+@dataclass(frozen=True, slots=True)
+class CpgParams:
+    coupling: Coupling = "default"
+    h1: float = 4.0
+    h2: float = 5.0
+    k: float = 6.0
+    transition_cycles: float = 0.5
+    bias_slew_dps: float = 60.0
+    max_substep_s: float = 0.001
+    limits: CpgLimits = field(default_factory=CpgLimits)
+
+    def __post_init__(self) -> None:
+        if self.coupling not in COUPLINGS:
+            raise ValueError(f"cpg coupling {self.coupling!r}: use one of {', '.join(COUPLINGS)}")
+        for name in ("h1", "h2", "k", "bias_slew_dps", "max_substep_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"cpg {name} = {v!r}: give a finite number > 0")
+        if not (math.isfinite(self.transition_cycles) and self.transition_cycles >= 0):
+            raise ValueError(f"cpg transition_cycles = {self.transition_cycles!r}: give a finite number >= 0")
+
+
+def _alphas(cmd: CpgCommand, k: float) -> tuple[float, float, float, float]:
+    """(re, im) of alpha1 and alpha2 for ``cmd``."""
+    c1, c2 = cmd.components_deg()
+    lag = math.radians(cmd.lag_deg)
+    return c1 / k, 0.0, c2 / k * math.cos(lag), -c2 / k * math.sin(lag)
+
+
+class HopfCpg:
+    """Two coupled Hopf oscillators; :meth:`step` advances them by ``dt_s``."""
+
+    __slots__ = ("params", "_cmd", "x1", "y1", "x2", "y2", "b1", "b2", "_alpha", "_from", "_to", "_s",
+                 "_dt", "_n", "_co", "_dirty")
+
+    def __init__(self, params: CpgParams | None = None, command: CpgCommand | None = None) -> None:
+        self.params = params or CpgParams()
+        self._cmd = check_command(command or CpgCommand(), self.params.limits)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to rest (zero output, zero bias); the command is kept and ramps in from zero."""
+        kick = _SEED_KICK_DEG if self.params.coupling == "seed" else 0.0
+        self.x1, self.y1, self.x2, self.y2 = kick, 0.0, kick, 0.0
+        self.b1 = self.b2 = 0.0
+        self._alpha = (0.0, 0.0, 0.0, 0.0)
+        self._begin_transition()
+
+    @property
+    def command(self) -> CpgCommand:
+        return self._cmd
+
+    @property
+    def in_transition(self) -> bool:
+        return self._s < 1.0
+
+    def set_command(self, cmd: CpgCommand) -> CpgCommand:
+        """Validate and apply ``cmd`` from the next step on; returns the normalised command.
+
+        Raises :class:`CpgCommandError` (nothing changes) if ``cmd`` is not finite or out of range.
+        """
+        try:
+            self._cmd = check_command(cmd, self.params.limits)
+        except CpgCommandError as exc:
+            raise CpgCommandError(f"{exc}; the previous command stays in effect") from None
+        self._begin_transition()
+        return self._cmd
+
+    def _begin_transition(self) -> None:
+        to = _alphas(self._cmd, self.params.k)
+        if self.params.coupling == "default" and self.params.transition_cycles > 0:
+            cur = self._alpha
+            # rotate the new alphas by the common phase closest to the current ones
+            sr = to[0] * cur[0] + to[1] * cur[1] + to[2] * cur[2] + to[3] * cur[3]
+            si = to[0] * cur[1] - to[1] * cur[0] + to[2] * cur[3] - to[3] * cur[2]
+            n = math.hypot(sr, si)
+            if n > 0.0:
+                c, s = sr / n, si / n
+                to = (c * to[0] - s * to[1], s * to[0] + c * to[1], c * to[2] - s * to[3], s * to[2] + c * to[3])
+            self._from, self._to, self._s = cur, to, 0.0
+        else:
+            self._alpha = self._from = self._to = to
+            self._s = 1.0
+        self._dirty = True
+
+    @property
+    def xi1_deg(self) -> float:
+        return self.params.k * self.y1 + self.b1
+
+    @property
+    def xi2_deg(self) -> float:
+        return self.params.k * self.y2 + self.b2
+
+    def state(self) -> tuple[float, float, float, float]:
+        return self.x1, self.y1, self.x2, self.y2
+
+    def _prepare(self, dt_s: float) -> None:
+        p, c = self.params, self._cmd
+        n = max(1, math.ceil(dt_s / p.max_substep_s - 1e-9))
+        h = dt_s / n
+        wh = 2.0 * math.pi * c.freq_hz * h
+        ar1, ai1, ar2, ai2 = self._alpha
+        radial = []
+        for m in (ar1 * ar1 + ai1 * ai1, ar2 * ar2 + ai2 * ai2):
+            radial.append(math.exp(-2.0 * m * h))
+            radial.append(-math.expm1(-2.0 * m * h) / m if m > 0.0 else 2.0 * h)
+        if p.coupling == "seed":
+            c1, c2 = c.components_deg()
+            lag = math.radians(c.lag_deg) + (math.pi if c1 * c2 < 0.0 else 0.0)
+            cpl = (0.5 * h * p.h1, 0.5 * h * p.h2, math.cos(lag), math.sin(lag))
+        else:
+            cpl = (math.exp(-0.5 * h * p.h1 * c.freq_hz), math.exp(-0.5 * h * p.h2 * c.freq_hz), 0.0, 0.0)
+        self._co = (math.cos(wh), math.sin(wh), *radial, *self._alpha, *cpl)
+        self._n = n
+        self._dt = dt_s
+        self._dirty = False
+
+    def _advance_transition(self, dt_s: float) -> None:
+        span = self.params.transition_cycles / self._cmd.freq_hz
+        s = self._s = min(1.0, self._s + dt_s / span)
+        f, t = self._from, self._to
+        self._alpha = (f[0] + s * (t[0] - f[0]), f[1] + s * (t[1] - f[1]), f[2] + s * (t[2] - f[2]), f[3] + s * (t[3] - f[3]))
+        self._dirty = True
+
+    def step(self, dt_s: float) -> None:
+        """Advance by ``dt_s`` seconds (finite, > 0); any step size is stable."""
+        if not (dt_s > 0.0 and math.isfinite(dt_s)):
+            raise ValueError(f"cpg step dt_s = {dt_s!r}: give a finite time step > 0 s")
+        if self._s < 1.0:
+            self._advance_transition(dt_s)
+        if self._dirty or dt_s != self._dt:
+            self._prepare(dt_s)
+        cr, sr, e1, g1, e2, g2, ar1, ai1, ar2, ai2, k1, k2, cl, sl = self._co
+        x1, y1, x2, y2 = self.x1, self.y1, self.x2, self.y2
+        seed = self.params.coupling == "seed"
+        for _ in range(self._n):
+            for half in (0, 1):
+                if seed:  # explicit half step of eq. 8's coupling terms
+                    dy1 = k2 * (x2 * sl + y2 * cl)
+                    x2 += k1 * (x1 * cl + y1 * sl)
+                    y1 += dy1
+                else:  # exact relaxation toward alpha_i * U over half a step
+                    ux = ar1 * x1 + ai1 * y1 + ar2 * x2 + ai2 * y2  # conj(alpha1) z1 + conj(alpha2) z2
+                    uy = ar1 * y1 - ai1 * x1 + ar2 * y2 - ai2 * x2
+                    nu2 = ux * ux + uy * uy
+                    if nu2 > 1e-30:
+                        inv = 1.0 / math.sqrt(nu2)
+                        ux *= inv
+                        uy *= inv
+                    else:  # no phase yet (at rest): start at phase 0
+                        ux, uy = 1.0, 0.0
+                    tx, ty = ar1 * ux - ai1 * uy, ar1 * uy + ai1 * ux
+                    x1 = tx + (x1 - tx) * k1
+                    y1 = ty + (y1 - ty) * k1
+                    tx, ty = ar2 * ux - ai2 * uy, ar2 * uy + ai2 * ux
+                    x2 = tx + (x2 - tx) * k2
+                    y2 = ty + (y2 - ty) * k2
+                if half:
+                    break
+                # the oscillators' own flow, exact: rotation, then |z|^2 in closed form
+                x1, y1 = cr * x1 - sr * y1, sr * x1 + cr * y1
+                x2, y2 = cr * x2 - sr * y2, sr * x2 + cr * y2
+                s = 1.0 / math.sqrt(e1 + (x1 * x1 + y1 * y1) * g1)
+                x1 *= s
+                y1 *= s
+                s = 1.0 / math.sqrt(e2 + (x2 * x2 + y2 * y2) * g2)
+                x2 *= s
+                y2 *= s
+        self.x1, self.y1, self.x2, self.y2 = x1, y1, x2, y2
+        lim = self.params.bias_slew_dps * dt_s
+        self.b1 += max(-lim, min(lim, self._cmd.bias1_deg - self.b1))
+        self.b2 += max(-lim, min(lim, self._cmd.bias2_deg - self.b2))

@@ -1,0 +1,99 @@
+"""The dolphin's CPG tick: two coupled Hopf oscillators -> swing components xi1 (yaw), xi2 (pitch).
+
+Each run advances :class:`~firmware_py.models.cpg.HopfCpg` by the time since the
+previous run (the task period in lockstep; whatever really passed in real time) and
+publishes ``cpg.output`` (:class:`CpgOutput`). The command starts as ``[cpg]`` says;
+at run time :meth:`CpgTask.set_command` (the link's entry point) validates a
+:class:`~firmware_py.models.cpg.CpgCommand` -- a NaN or an out-of-range value is
+refused with :class:`~firmware_py.models.cpg.CpgCommandError` and the previous
+command stays -- and the oscillators carry their state into the new swing, so the
+output never steps. ``cpg.command`` is published at start and on every change.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+from firmware_py.config.control import CpgConfig
+from firmware_py.models.cpg import CpgCommand, CpgCommandError, HopfCpg
+from firmware_py.profiles.common import BuildContext, Parts, task
+from firmware_py.topics import Topics
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class CpgOutput:
+    """``cpg.output``: the swing components (deg) and the oscillator state (deg)."""
+
+    xi1_deg: float
+    xi2_deg: float
+    x1_deg: float
+    y1_deg: float
+    x2_deg: float
+    y2_deg: float
+    bias1_deg: float
+    bias2_deg: float
+    in_transition: bool
+
+
+class CpgTask:
+    name = "cpg"
+
+    def __init__(self, topics: Topics, cfg: CpgConfig) -> None:
+        self.topics = topics
+        self.cpg = HopfCpg(cfg.params(), cfg.command())
+        self.coupling = cfg.coupling
+        self._last_ns: int | None = None
+        self._publish_command = True
+        self.commands_accepted = 0
+        self.commands_refused = 0
+        self.steps = 0
+
+    @property
+    def command(self) -> CpgCommand:
+        return self.cpg.command
+
+    def set_command(self, cmd: CpgCommand) -> CpgCommand:
+        """Apply ``cmd`` from the next tick on; returns it normalised (dir in [0, 360), lag in (-180, 180]).
+
+        Raises :class:`CpgCommandError` for a value that is not finite or out of
+        ``[cpg]``'s limits; the running command is then unchanged.
+        """
+        try:
+            applied = self.cpg.set_command(cmd)
+        except CpgCommandError as exc:
+            self.commands_refused += 1
+            log.warning("%s", exc)
+            raise
+        self.commands_accepted += 1
+        self._publish_command = True
+        return applied
+
+    def run(self, now_ns: int) -> None:
+        cpg = self.cpg
+        if self._last_ns is not None and now_ns > self._last_ns:
+            cpg.step((now_ns - self._last_ns) * 1e-9)
+            self.steps += 1
+        self._last_ns = now_ns
+        if self._publish_command:
+            self.topics.publish("cpg.command", cpg.command, now_ns)
+            self._publish_command = False
+        k = cpg.params.k
+        self.topics.publish("cpg.output", CpgOutput(
+            k * cpg.y1 + cpg.b1, k * cpg.y2 + cpg.b2, cpg.x1, cpg.y1, cpg.x2, cpg.y2, cpg.b1, cpg.b2,
+            cpg.in_transition), now_ns)
+
+    def counters(self) -> dict[str, Any]:
+        return {"coupling": self.coupling, "steps": self.steps, "commands_accepted": self.commands_accepted,
+                "commands_refused": self.commands_refused}
+
+
+def install(ctx: BuildContext, parts: Parts) -> CpgTask:
+    """The ``cpg`` row (1 ms, priority 10), its reporter, and ``parts.objects['cpg']`` for the link."""
+    t = CpgTask(ctx.topics, ctx.config.cpg)
+    parts.objects["cpg"] = t
+    parts.reporters.append(t)
+    parts.tasks.append(task(ctx, "cpg", t.run, period_ms=1, priority=10, budget_us=100))
+    return t

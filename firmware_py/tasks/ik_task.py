@@ -1,0 +1,121 @@
+"""The dolphin's IK mapping: CPG swing components -> traction-disc setpoints gamma1 (servo), gamma2 (motor).
+
+With the SPEC §3 reading of the CPG outputs (``xi1 = theta cos phi``,
+``xi2 = theta sin phi``) the inverse kinematics of eq. 6 is linear:
+``gamma1 = b xi1 / (r cos eps)``, ``gamma2 = a xi2 / (r cos delta)`` with the
+firmware's nominal ``[kinematics]``. Each setpoint is clamped to its actuator's
+range in ``[ik]``; a clamp sets the setpoint's flag and is counted (ticks spent
+clamped, and clamp events = entries into clamping), reported as the ``ik``
+counters of the run summary. A non-finite input is never passed on: the last
+good setpoint is kept and a fault (action ``hold``) is reported until inputs are
+finite again. ``ik.setpoint`` also carries the requested (unclamped) angles and
+the pose (theta, phi) the clamped setpoint asks of the tail.
+"""
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from firmware_py.config.control import IkConfig
+from firmware_py.models.kinematics import KinematicParams, joint_from_drive_deg
+from firmware_py.profiles.common import BuildContext, Parts, task
+from firmware_py.supervisor import Supervisor
+from firmware_py.topics import Topics
+
+log = logging.getLogger(__name__)
+
+FAULT_NONFINITE = "ik-input-nonfinite"
+
+
+@dataclass(frozen=True, slots=True)
+class IkSetpoint:
+    """``ik.setpoint``: what the servo (gamma1) and the motor (gamma2) are to do, after clamping."""
+
+    gamma1_deg: float
+    gamma2_deg: float
+    gamma1_clamped: bool
+    gamma2_clamped: bool
+    gamma1_request_deg: float
+    gamma2_request_deg: float
+    theta_deg: float
+    phi_deg: float
+
+
+class IkTask:
+    name = "ik"
+
+    def __init__(self, topics: Topics, supervisor: Supervisor, kin: KinematicParams, cfg: IkConfig,
+                 source: str = "cpg.output") -> None:
+        self.topics = topics
+        self.supervisor = supervisor
+        self.kin = kin
+        self.cfg = cfg
+        self.source = source
+        self._g1, self._g2 = kin.yaw_gain, kin.pitch_gain
+        self._lo1, self._hi1 = cfg.gamma1_min_deg, cfg.gamma1_max_deg
+        self._lo2, self._hi2 = cfg.gamma2_min_deg, cfg.gamma2_max_deg
+        self._seq = 0
+        self._was1 = self._was2 = False
+        self.setpoints = 0
+        self.clamped_ticks = [0, 0]
+        self.clamp_events = [0, 0]
+        self.nonfinite_inputs = 0
+        self.last: IkSetpoint | None = None
+
+    def run(self, now_ns: int) -> None:
+        s = self.topics.get(self.source)
+        if s is None or s.seq == self._seq:
+            return  # nothing new from the CPG
+        self._seq = s.seq
+        xi1, xi2 = getattr(s.value, "xi1_deg", math.nan), getattr(s.value, "xi2_deg", math.nan)
+        if not (math.isfinite(xi1) and math.isfinite(xi2)):
+            self.nonfinite_inputs += 1
+            held = "nothing yet" if self.last is None else f"{self.last.gamma1_deg:.2f}/{self.last.gamma2_deg:.2f} deg"
+            self.supervisor.report(FAULT_NONFINITE, f"{self.source} xi = ({xi1!r}, {xi2!r}); holding {held}",
+                                   "hold", source=self.name)
+            return
+        if self.nonfinite_inputs and self.supervisor.active(FAULT_NONFINITE):
+            self.supervisor.clear(FAULT_NONFINITE)
+        r1 = self._g1 * xi1
+        r2 = self._g2 * xi2
+        g1 = self._lo1 if r1 < self._lo1 else self._hi1 if r1 > self._hi1 else r1
+        g2 = self._lo2 if r2 < self._lo2 else self._hi2 if r2 > self._hi2 else r2
+        c1, c2 = g1 != r1, g2 != r2
+        if c1 or c2:
+            self._count(c1, c2, r1, r2)
+        self._was1, self._was2 = c1, c2
+        theta, phi = joint_from_drive_deg(g1, g2, self.kin)
+        self.last = IkSetpoint(g1, g2, c1, c2, r1, r2, theta, phi)
+        self.setpoints += 1
+        self.topics.publish("ik.setpoint", self.last, now_ns)
+
+    def _count(self, c1: bool, c2: bool, r1: float, r2: float) -> None:
+        for i, (now, was, req, lo, hi) in enumerate(((c1, self._was1, r1, self._lo1, self._hi1),
+                                                      (c2, self._was2, r2, self._lo2, self._hi2))):
+            if not now:
+                continue
+            self.clamped_ticks[i] += 1
+            if not was:
+                self.clamp_events[i] += 1
+                if self.clamp_events[i] == 1:
+                    log.warning("ik: gamma%d = %.2f deg is outside [%g, %g] deg: clamped (further clamps are counted)",
+                                i + 1, req, lo, hi)
+
+    def counters(self) -> dict[str, Any]:
+        return {
+            "setpoints": self.setpoints,
+            "gamma1_clamp_events": self.clamp_events[0], "gamma1_clamped_ticks": self.clamped_ticks[0],
+            "gamma2_clamp_events": self.clamp_events[1], "gamma2_clamped_ticks": self.clamped_ticks[1],
+            "nonfinite_inputs": self.nonfinite_inputs,
+        }
+
+
+def install(ctx: BuildContext, parts: Parts) -> IkTask:
+    """The ``ik`` row (1 ms, priority 11: right after the CPG) and its reporter."""
+    t = IkTask(ctx.topics, ctx.supervisor, ctx.config.kinematics.params(), ctx.config.ik)
+    parts.objects["ik"] = t
+    parts.reporters.append(t)
+    parts.tasks.append(task(ctx, "ik", t.run, period_ms=1, priority=11, budget_us=100))
+    return t
