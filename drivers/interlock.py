@@ -39,7 +39,7 @@ from hal.pwm import PwmOutput
 log = logging.getLogger(__name__)
 
 _COUNTERS = ("updates", "writes", "clamped", "slew_limited", "nonfinite", "write_errors",
-             "gate_refusals", "clock_backwards", "disarms", "arm_refused")
+             "gate_refusals", "clock_backwards", "disarms", "arm_refused", "adopted_outside")
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,12 +82,15 @@ class AmpInterlock:
         self._slew_per_ns = cfg.slew_v_per_s / 1e9
         self._lo, self._hi = self._envelope_counts()
         self.safe_count = self._nearest_count(cfg.safe_volts)
+        self.safe_pulse_ns = self.timing.counts_to_int_ns(self.safe_count)
         self.armed = False
         self.fault: str | None = None
         self.counts: dict[str, int] = {k: 0 for k in _COUNTERS}
         self._count: int | None = None  # CMPA on the port; None before the first write
         self._volts = 0.0
         self._t_change_ns = 0
+        self._pulse_ns = 0  # what is on the port (may be off the grid when adopted)
+        self._edge_count: int | None = None  # set when adopted outside the envelope
         self._adopt_port_state()
 
     # ---- derived limits ------------------------------------------------------
@@ -131,18 +134,33 @@ class AmpInterlock:
         return min(max(c, self._lo), self._hi)
 
     def _adopt_port_state(self) -> None:
-        """A channel already driven (a restart after a crash) ramps from where it is."""
+        """A channel already driven (a restart after a crash) ramps from where it is.
+
+        The pulse on the port is taken as the present voltage, exactly (it may be
+        off the ePWM grid). A pulse outside the envelope is not ramped from: the
+        first update writes the nearest envelope edge (a step toward safety,
+        counted in ``adopted_outside``), then the ramp goes on from there.
+        """
         try:
-            if self.port.enabled and self.port.period_ns == self.period_ns and self.port.pulse_ns > 0:
-                c = self.timing.ns_to_counts_nearest(int(self.port.pulse_ns))
-                c = min(max(c, self._lo), self._hi)
-                self._count = c
-                self._volts = self.volts_of_count(c)
-                self._t_change_ns = self.clock.now_ns()
-                log.warning("amplifier %s was already driven (%d ns); ramping from %.1f V",
-                            self.channel, self.port.pulse_ns, self._volts)
+            if not (self.port.enabled and self.port.period_ns == self.period_ns and self.port.pulse_ns > 0):
+                return
+            pulse_ns = int(self.port.pulse_ns)
         except Exception as exc:  # noqa: BLE001 - an unreadable port starts as unknown (safe level first)
             log.warning("amplifier %s: cannot read the port's state (%s)", self.channel, exc)
+            return
+        volts = self.cal.pulse_ns_to_volts(pulse_ns)
+        p0, p1 = self.cal.pulses_us[0] * 1000, self.cal.pulses_us[-1] * 1000
+        c = min(max(self.timing.ns_to_counts_nearest(pulse_ns), self._lo), self._hi)
+        self._t_change_ns = self.clock.now_ns()
+        if p0 <= pulse_ns <= p1 and self._vmin <= volts <= self._vmax:
+            self._count, self._volts, self._pulse_ns = c, volts, pulse_ns
+            log.warning("amplifier %s was already driven (%d ns): ramping from %.1f V", self.channel, pulse_ns, volts)
+        else:
+            self.counts["adopted_outside"] += 1
+            self._count, self._volts, self._pulse_ns = c, volts, pulse_ns
+            self._edge_count = c
+            log.error("amplifier %s was driven outside the envelope (%d ns, %.1f V): writing the envelope edge",
+                      self.channel, pulse_ns, volts)
 
     # ---- arming --------------------------------------------------------------
     def arm(self) -> bool:
@@ -177,7 +195,7 @@ class AmpInterlock:
 
     def _port_ok(self) -> bool:
         try:
-            return bool(self.port.enabled) and self.port.pulse_ns == self.timing.counts_to_int_ns(self.safe_count)
+            return bool(self.port.enabled) and self.port.pulse_ns == self.safe_pulse_ns
         except Exception:  # noqa: BLE001 - a port that cannot answer is not known safe
             return False
 
@@ -209,49 +227,57 @@ class AmpInterlock:
         v = min(max(float(volts), self._vmin), self._vmax)
         return self._nearest_count(v), clamped
 
-    def _step(self, cur: int, target: int, budget_v: float) -> int:
-        """The count nearest ``target`` whose voltage is within ``budget_v`` of ``cur``'s."""
-        if target == cur:
-            return cur
+    def _step(self, target: int, budget_v: float) -> int | None:
+        """The count nearest ``target`` whose voltage is within ``budget_v`` of the present one.
+
+        ``None`` when no count is (the present pulse is off the grid and the budget
+        is below the distance to either neighbour): nothing is written then.
+        """
+        v = self.volts_of_count
         v0 = self._volts
-        up = target > cur
-        limit = v0 + budget_v if up else v0 - budget_v
-        if (self.volts_of_count(target) <= limit) if up else (self.volts_of_count(target) >= limit):
+        vt = v(target)
+        if abs(vt - v0) <= budget_v:
             return target
-        est = self._nearest_count(limit)
+        up = vt > v0
+        limit = v0 + budget_v if up else v0 - budget_v
+        c = self._nearest_count(limit)
         if up:
-            c = min(max(est, cur), target)
-            while c > cur and self.volts_of_count(c) > limit:
+            c = min(c, target)
+            while c > self._lo and v(c) > limit:
                 c -= 1
-            while c < target and self.volts_of_count(c + 1) <= limit:
+            while c < target and v(c + 1) <= limit:
                 c += 1
         else:
-            c = max(min(est, cur), target)
-            while c < cur and self.volts_of_count(c) < limit:
+            c = max(c, target)
+            while c < self._hi and v(c) < limit:
                 c += 1
-            while c > target and self.volts_of_count(c - 1) >= limit:
+            while c > target and v(c - 1) >= limit:
                 c -= 1
-        return c
+        return c if abs(v(c) - v0) <= budget_v else None
 
     def _update(self, volts: float | None) -> AmpChannelOutput:
         self.counts["updates"] += 1
         now = self.clock.now_ns()
         target, clamped = self._target(volts)
         first = self._count is None
+        stepped: int | None
         if first:  # an undriven amplifier is taken to be at rest: its first pulse is the safe level
-            new, budget = self.safe_count, math.inf
+            stepped, budget = self.safe_count, math.inf
+        elif self._edge_count is not None:  # adopted outside the envelope: back to its edge first
+            stepped, budget = self._edge_count, math.inf
         else:
             dt = now - self._t_change_ns
             if dt < 0:
                 self.counts["clock_backwards"] += 1
                 dt = 0
             budget = self._slew_per_ns * min(dt, self.period_ns)
-            new = self._step(self._count, target, budget)  # type: ignore[arg-type]
-        slew_limited = new != target
+            stepped = self._step(target, budget)
+        slew_limited = stepped != target
         if slew_limited and not first:
             self.counts["slew_limited"] += 1
-        if first or new != self._count:
-            self._write(new, budget, first)
+        if stepped is not None and (first or self._edge_count is not None
+                                    or self._pulse_ns != self.timing.counts_to_int_ns(stepped)):
+            self._write(stepped, budget, first)
         return self._output(_as_request(volts), clamped, slew_limited)
 
     def _gate(self, count: int, pulse_ns: int, volts: float, budget: float) -> str | None:
@@ -261,7 +287,7 @@ class AmpInterlock:
             return f"CMPA {count} outside the envelope counts {self._lo}..{self._hi}"
         if not (self._vmin <= volts <= self._vmax and HARD_MIN_VOLTS <= volts <= HARD_MAX_VOLTS):
             return f"{volts:.3f} V outside the envelope {self._vmin}..{self._vmax} V"
-        if self._count is not None and not abs(volts - self._volts) <= budget + 1e-9:
+        if self._count is not None and not abs(volts - self._volts) <= budget + 1e-9 * max(1.0, budget):
             return f"step of {volts - self._volts:.3f} V exceeds the slew budget {budget:.3f} V"
         return None
 
@@ -289,14 +315,15 @@ class AmpInterlock:
         self.counts["writes"] += 1
         self._count = count
         self._volts = volts
+        self._pulse_ns = pulse_ns
+        self._edge_count = None
         self._t_change_ns = self.clock.now_ns()
 
     def _output(self, requested: float | None, clamped: bool, slew_limited: bool) -> AmpChannelOutput:
-        c = self._count if self._count is not None else self.safe_count
         return AmpChannelOutput(
             channel=self.channel, volts_requested=requested, volts_applied=self.volts_applied,
-            pulse_ns=self.timing.counts_to_int_ns(c) if self._count is not None else 0,
-            cmpa=c if self._count is not None else 0, tbprd=self.timing.tbprd, armed=self.armed,
+            pulse_ns=self._pulse_ns if self._count is not None else 0,
+            cmpa=self._count if self._count is not None else 0, tbprd=self.timing.tbprd, armed=self.armed,
             clamped=clamped, slew_limited=slew_limited, at_safe_level=self.at_safe_level, fault=self.fault,
         )
 
