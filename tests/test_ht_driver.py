@@ -102,7 +102,7 @@ class TestBackToBack:
         st = rig.drv.state
         assert (st.run_state, st.fault_code, st.voltage_v) == (0, 0, pytest.approx(24.0))
         assert rig.drv.mode == "off" and rig.emu.plant.mode == "off"
-        assert rig.drv.counts["replies"] == 1 and rig.drv.counts["lost_replies"] == 0
+        assert rig.drv.replies.replies == 1 and rig.drv.replies.lost == 0
 
     def test_absolute_position_reaches_target_within_speed_limit(self, rig_factory: Callable[..., Rig]) -> None:
         r = rig_factory(MotorConfig(max_angle_deg=360.0))
@@ -111,7 +111,7 @@ class TestBackToBack:
         assert r.drv.state.angle_deg == pytest.approx(300.0, abs=0.05)
         assert r.drv.state.loop_speed_rpm == pytest.approx(300.0)
         assert 299.0 <= max(speeds) <= 300.1  # the loop speed (max_speed_rpm), not the plant's 400 rpm
-        assert r.drv.counts["lost_replies"] == 0 and r.drv.counts["late_replies"] == 0
+        assert r.drv.replies.lost == 0 and r.drv.replies.late == 0
 
     def test_per_command_max_speed(self, rig: Rig) -> None:
         rig.tick(100, each=lambda: rig.drv.set_position(angle_deg=60.0, max_speed_rpm=20.0))
@@ -220,7 +220,7 @@ class TestBackToBack:
         rig.tick(10, each=lambda: rig.drv.set_position(angle_deg=5.0))
         f = rig.drv.faults["silent"]
         assert "check the motor id (1), the bitrate (1000 kbit/s)" in f.fix
-        assert rig.drv.counts["lost_replies"] > 30
+        assert rig.drv.replies.lost > 30
         rig.emu.resume_answering()
         rig.tick(3, each=lambda: rig.drv.set_position(angle_deg=5.0))
         assert "silent" not in rig.drv.faults
@@ -228,14 +228,14 @@ class TestBackToBack:
     def test_delayed_replies_are_measured(self, rig: Rig) -> None:
         rig.emu.set_reply_delay_ms(5.0)
         rig.tick(50, each=rig.drv.read_position)
-        assert rig.drv.counts["lost_replies"] == 0
+        assert rig.drv.replies.lost == 0
         assert rig.drv.latency.quantile_us(0.5) == pytest.approx(6000, abs=1000)
 
     def test_replies_later_than_the_timeout_are_lost_then_late(self, rig: Rig) -> None:
         rig.emu.set_reply_delay_ms(15.0)  # beyond reply_timeout_ms (10)
         rig.tick(5, each=rig.drv.read_position)
         rig.tick(30)
-        assert rig.drv.counts["lost_replies"] == 5 and rig.drv.counts["late_replies"] == 5
+        assert rig.drv.replies.lost == 5 and rig.drv.replies.late == 5
 
     def test_latency_is_one_tick_in_lockstep(self, rig: Rig) -> None:
         rig.tick(100, each=rig.drv.read_position)

@@ -75,20 +75,20 @@ def throughput(interface: str, channel: str, pairs: int, window: int = 8) -> dic
         sent = 0
         t0 = time.perf_counter()
         stall_until = time.monotonic() + 5.0
-        while drv.counts["replies"] < pairs and time.monotonic() < stall_until:
-            before = drv.counts["replies"]
-            while sent - drv.counts["replies"] < window and sent < pairs:
+        while drv.replies.replies < pairs and time.monotonic() < stall_until:
+            before = drv.replies.replies
+            while sent - drv.replies.replies < window and sent < pairs:
                 drv.set_position(angle_deg=(sent % 360) * 0.5, watchdog_ms=1e4)
                 sent += 1
             emu.step(time.monotonic_ns())
             drv.poll()
-            if drv.counts["replies"] > before:
+            if drv.replies.replies > before:
                 stall_until = time.monotonic() + 5.0
         wall = time.perf_counter() - t0
-        c = drv.counts
+        c = drv.counters()
         frames = c["sent"] + c["replies"]
         return {"interface": f"{interface}:{channel}", "commands": c["sent"], "replies": c["replies"],
-                "lost_replies": c["lost_replies"] + (c["sent"] - c["replies"]), "window": window,
+                "lost_replies": c["lost_replies"], "unanswered": c["sent"] - c["replies"], "window": window,
                 "wall_s": round(wall, 3), "frames_per_s": round(frames / wall), **drv.latency.as_dict()}
     finally:
         for bus in buses:
@@ -122,9 +122,9 @@ def closed_loop(interface: str, channel: str, duration_s: float) -> dict[str, An
         while clock.now_ns() < end:  # let the last replies in
             emu.step(clock.now_ns())
             drv.poll()
-        c = drv.counts
+        c = drv.counters()
         return {"interface": f"{interface}:{channel}", "ticks": ticks, "commands": c["sent"], "replies": c["replies"],
-                "lost_replies": c["lost_replies"] + c["sent"] - c["replies"], "late_replies": c["late_replies"],
+                "lost_replies": c["lost_replies"], "unanswered": c["sent"] - c["replies"], "late_replies": c["late_replies"],
                 "ticks_over_1ms_late": late_ticks, "worst_tick_late_us": round(worst_late_us, 1),
                 "tracking_err_max_deg": round(err_max, 2), **drv.latency.as_dict()}
     finally:
@@ -164,11 +164,11 @@ def main(argv: list[str] | None = None) -> int:
           f"8-byte frames/s; command(4 B)+reply(8 B) pairs: {ph['position_pair_frames_per_s_worst_stuffing']:,}-"
           f"{ph['position_pair_frames_per_s_no_stuffing']:,} frames/s")
     for t in r["throughput"]:
-        ok = "zero loss" if t["lost_replies"] == 0 else f"{t['lost_replies']} LOST"
+        ok = "zero loss" if t["lost_replies"] == t["unanswered"] == 0 else f"{t['lost_replies']} LOST, {t['unanswered']} unanswered"
         print(f"throughput on {t['interface']}: {t['frames_per_s']:,} frames/s ({t['commands']:,} commands + "
               f"{t['replies']:,} replies in {t['wall_s']} s, {t['window']} in flight), {ok}; goal {r['goal_frames_per_s']:,}")
     for c in r["closed_loop_1khz"]:
-        print(f"1 kHz closed loop on {c['interface']}: {c['ticks']} ticks, {c['lost_replies']} lost replies, "
+        print(f"1 kHz closed loop on {c['interface']}: {c['ticks']} ticks, {c['lost_replies']} lost replies, {c['unanswered']} unanswered, "
               f"{c['late_replies']} late; latency p50 {c['latency_us_p50']:.0f} us, p99 {c['latency_us_p99']:.0f} us, "
               f"max {c['latency_us_max']:.0f} us; ticks >1 ms late {c['ticks_over_1ms_late']} "
               f"(worst {c['worst_tick_late_us']:.0f} us); tracking error max {c['tracking_err_max_deg']} deg")

@@ -17,7 +17,6 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections import deque
 from dataclasses import replace
 from typing import Any, Literal
 
@@ -26,7 +25,8 @@ import can
 from hal.clock import Clock, MonotonicClock
 from drivers.htmotor.codec import HT_CODEC, Codec, CodecError
 from drivers.htmotor.config import MotorConfig
-from drivers.htmotor.state import (DriverFault, LatencyStats, MotorBusError, MotorCommandError, MotorNotAnsweringError,
+from drivers.htmotor.replies import ReplyTracker
+from drivers.htmotor.state import (DriverFault, MotorBusError, MotorCommandError, MotorNotAnsweringError,
                                    MotorState, MotorStateError, Reply)
 
 log = logging.getLogger(__name__)
@@ -48,15 +48,14 @@ class HtMotor:
             raise MotorCommandError(f"motor_id {self.cfg.motor_id} does not fit {codec.protocol.name} (0..{codec.protocol.max_motor_id})")
         self.state = MotorState()
         self.mode: Mode = "off"  # the motor's power-up state
-        self.latency = LatencyStats()
+        self.replies = ReplyTracker((c.code for c in codec.protocol.commands),
+                                    round(self.cfg.reply_timeout_ms * 1e6), round(self.cfg.silent_after_ms * 1e6))
+        self.latency = self.replies.latency
         self.counts: dict[str, int] = dict.fromkeys(
-            ("sent", "replies", "lost_replies", "late_replies", "bad_frames", "foreign_frames", "error_frames",
-             "bus_errors", "clamped", "bound_stops", "watchdog_trips"), 0)
+            ("sent", "bad_frames", "foreign_frames", "error_frames", "bus_errors", "clamped", "bound_stops",
+             "watchdog_trips"), 0)
         self.faults: dict[str, DriverFault] = {}
         self.off_confirmed = False  # a motor-off request has been acknowledged
-        self._pending: dict[int, deque[int]] = {c.code: deque() for c in codec.protocol.commands}
-        self._unanswered_since: int | None = None  # first request after the last reply
-        self._last_reply_ns: int | None = None
         self._deadline_ns: int | None = None
         self._loop_speed_sent: float | None = None
         self._off_sent_ns: int | None = None
@@ -197,7 +196,8 @@ class HtMotor:
             r = self._handle(msg, now)
             if r is not None:
                 out.append(r)
-        self._expire(now)
+        self.replies.expire(now)
+        self._check_silence(now)
         self._check_watchdog(now)
         if self.mode in ("speed", "power") and not self._held and self._outward(self.state.speed_rpm or 0.0):
             self.counts["bound_stops"] += 1
@@ -228,7 +228,9 @@ class HtMotor:
 
     # ---- reporting ---------------------------------------------------------------
     def counters(self) -> dict[str, Any]:
-        return {**self.counts, **self.latency.as_dict(), "mode": self.mode,
+        t = self.replies
+        return {**self.counts, "replies": t.replies, "lost_replies": t.lost, "late_replies": t.late,
+                **self.latency.as_dict(), "mode": self.mode,
                 "fault_code": self.state.fault_code, "faults": sorted(self.faults)}
 
     # ---- internals ---------------------------------------------------------------
@@ -250,9 +252,7 @@ class HtMotor:
         self._last_tx_ns = now
         c = self.codec.protocol.command(command)
         if c.replies:
-            self._pending[c.code].append(now)
-            if self._unanswered_since is None:
-                self._unanswered_since = now
+            self.replies.sent(c.code, now)
 
     def _bus_fix(self) -> str:
         return ("check that the CAN interface is up (ip link show), that its bitrate is the motor's "
@@ -279,20 +279,10 @@ class HtMotor:
             if self.counts["bad_frames"] == 1:
                 log.warning("%s: undecodable reply: %s (further ones are counted)", self.where, exc)
             return None
-        pending = self._pending[d.code]
-        latency = tx_ns = None
-        if pending:
-            tx_ns = pending.popleft()
-            latency = now - tx_ns
-            self.latency.add(latency)
-        else:
-            self.counts["late_replies"] += 1
-        self.counts["replies"] += 1
-        self._last_reply_ns = now
-        self._unanswered_since = now if any(self._pending.values()) else None
+        tx_ns = self.replies.received(d.code, now)
         self.faults.pop("silent", None)
         self._update(d.command, d.values, now, tx_ns)
-        return Reply(d.command, dict(d.values), now, latency)
+        return Reply(d.command, dict(d.values), now, None if tx_ns is None else now - tx_ns)
 
     def _update(self, command: str, v: Any, now: int, tx_ns: int | None) -> None:
         s = self.state
@@ -319,20 +309,16 @@ class HtMotor:
         elif command == "set_origin":
             self.state = _replace(s, origin_ok=v["ok"] == 1)
 
-    def _expire(self, now: int) -> None:
-        limit = now - round(self.cfg.reply_timeout_ms * 1e6)
-        for q in self._pending.values():
-            while q and q[0] < limit:
-                q.popleft()
-                self.counts["lost_replies"] += 1
-        since = self._unanswered_since
-        if since is not None and now - since > self.cfg.silent_after_ms * 1e6 and "silent" not in self.faults:
-            last = "never answered" if self._last_reply_ns is None else \
-                f"last answered {(now - self._last_reply_ns) / 1e6:.0f} ms ago"
-            self.faults["silent"] = DriverFault(
-                "silent", f"{self.where} is silent: no reply for {(now - since) / 1e6:.0f} ms ({last})",
-                f"check the motor id ({self.cfg.motor_id}), the bitrate ({self.codec.protocol.bitrate // 1000} kbit/s), "
-                "the CAN wiring and termination, and the motor's power")
+    def _check_silence(self, now: int) -> None:
+        quiet = self.replies.silent_for_ns(now)
+        if quiet is None or "silent" in self.faults:
+            return
+        last = self.replies.last_reply_ns
+        when = "never answered" if last is None else f"last answered {(now - last) / 1e6:.0f} ms ago"
+        self.faults["silent"] = DriverFault(
+            "silent", f"{self.where} is silent: no reply for {quiet / 1e6:.0f} ms ({when})",
+            f"check the motor id ({self.cfg.motor_id}), the bitrate ({self.codec.protocol.bitrate // 1000} kbit/s), "
+            "the CAN wiring and termination, and the motor's power")
 
     def _arm(self, mode: Mode, watchdog_ms: float | None) -> None:
         ms = self.cfg.watchdog_ms if watchdog_ms is None else watchdog_ms
