@@ -20,6 +20,7 @@ import pytest
 
 from drivers.htmotor.config import MotorConfig
 from drivers.htmotor.driver import HtMotor
+from hal.clock import MonotonicClock
 from drivers.htmotor.state import MotorBusError, MotorCommandError, MotorNotAnsweringError, MotorStateError
 from sim_hal.clock import VirtualClock
 from sim_hal.ht_motor_emulator import HtMotorEmulator
@@ -271,7 +272,7 @@ class TestBackToBack:
         t = threading.Thread(target=rig.emu.serve, args=(stop.is_set,), daemon=True)
         t.start()
         try:
-            rig.drv.clock = rig.drv.clock.__class__(int(time.monotonic_ns()))  # time moves on its own here
+            rig.drv.clock = MonotonicClock(spin_ns=0)  # time moves on its own here
             rig.drv.read_status()
             r = rig.drv.wait_reply("read_status", timeout_s=2.0)
             assert r.values["voltage_v"] == pytest.approx(24.0)

@@ -161,6 +161,19 @@ def test_motor_fault_code_asks_for_a_safe_stop(h: Harness) -> None:
     assert h.topics.value("motor.feedback").fault_code == 3
 
 
+def test_emulator_drives_the_tail_plant_when_the_world_has_one(h: Harness) -> None:
+    seen: list[float] = []
+
+    class Tail:
+        def set_gamma2_deg(self, angle_deg: float) -> None:
+            seen.append(angle_deg)
+
+    h.world.tail = Tail()  # type: ignore[attr-defined]  # the tail plant is another part's
+    h.tick(300, gamma2_deg=12.0)
+    assert len(seen) == 300 and seen[-1] == pytest.approx(12.0, abs=0.03)
+    assert seen[-1] == h.emu.plant.output_deg  # the true angle, not the encoder's
+
+
 def test_lockstep_feedback_is_repeatable() -> None:
     def run() -> list[MotorFeedback]:
         hh = Harness()
