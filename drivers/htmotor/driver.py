@@ -35,6 +35,7 @@ Mode = Literal["off", "position", "speed", "power", "origin"]
 _POSITION_REPLIES = ("read_position", "motor_off", "origin_multi_turn", "origin_shortest",
                      "open_loop_power", "speed", "absolute_position", "relative_position")
 _MAX_FRAMES_PER_POLL = 4096
+_QUIET_NS = 1_000_000_000  # error frames / lost replies: their fault clears after 1 s without any
 
 
 class HtMotor:
@@ -55,6 +56,7 @@ class HtMotor:
             ("sent", "bad_frames", "foreign_frames", "error_frames", "bus_errors", "clamped", "bound_stops",
              "watchdog_trips"), 0)
         self.faults: dict[str, DriverFault] = {}
+        self._noted_ns: dict[str, int] = {}  # error-frames / lost-replies -> when last seen
         self.off_confirmed = False  # a motor-off request has been acknowledged
         self._deadline_ns: int | None = None
         self._loop_speed_sent: float | None = None
@@ -196,7 +198,17 @@ class HtMotor:
             r = self._handle(msg, now)
             if r is not None:
                 out.append(r)
+        lost = self.replies.lost
         self.replies.expire(now)
+        if self.replies.lost > lost:  # replies later than reply_timeout_ms, or lost: feedback is that stale
+            self._noted_ns["lost-replies"] = now
+            self.faults.setdefault("lost-replies", DriverFault(
+                "lost-replies", f"{self.where} left requests unanswered for over {self.cfg.reply_timeout_ms:g} ms "
+                "(replies late or lost)", "check the bus load and wiring; raise reply_timeout_ms if the motor is known to be slow"))
+        for key, t in list(self._noted_ns.items()):
+            if now - t > _QUIET_NS:
+                del self._noted_ns[key]
+                self.faults.pop(key, None)
         self._check_silence(now)
         self._check_watchdog(now)
         if self.mode in ("speed", "power") and not self._held and self._outward(self.state.speed_rpm or 0.0):
@@ -266,7 +278,10 @@ class HtMotor:
     def _handle(self, msg: can.Message, now: int) -> Reply | None:
         if msg.is_error_frame:
             self.counts["error_frames"] += 1
-            self.faults["bus-error"] = DriverFault("bus-error", f"error frame on {self.where} ({msg})", self._bus_fix())
+            # frames still get through (a failed send is the bus error): noted, cleared after 1 s without
+            self._noted_ns["error-frames"] = now
+            self.faults.setdefault("error-frames", DriverFault("error-frames", f"error frames on {self.where} ({msg})",
+                                                               self._bus_fix()))
             return None
         found = None if msg.is_extended_id or msg.is_remote_frame else self.codec.command_of(msg.arbitration_id)
         if found is None or found[1] != self.cfg.motor_id:
