@@ -115,7 +115,7 @@ def test_can_queue_full_is_a_bus_error_and_clears_when_sends_go_through():
 def test_can_error_frames_are_counted_and_reported_without_stopping():
     s = session(faults=("can-error-frames@1+0.5:100",))
     try:
-        out = run(s, 2.0)
+        out = run(s, 3.0)
     finally:
         s.close()
     f = first(out, "motor-error-frames")
@@ -144,14 +144,17 @@ def test_a_silent_motor_is_detected_within_silent_after_ms_and_answers_again_aft
 def test_a_motor_whose_replies_are_late_is_reported_and_keeps_running():
     s = session(faults=("motor-delay@1+0.5:20",))
     try:
-        out = run(s, 2.0)
+        out = run(s, 3.0)
     finally:
         s.close()
-    f = first(out, "motor-late-replies")
+    # the replies carry no sequence number: 20 ms late (timeout 10 ms) shows as requests left unanswered
+    f = first(out, "motor-lost-replies")
     timeout_s = s.firmware.config.motor.reply_timeout_ms / 1e3
-    assert 1.0 < f["detected_at_s"] <= 1.0 + 0.020 + timeout_s + 2 * MOTOR_PERIOD_S
+    assert 1.0 < f["detected_at_s"] <= 1.0 + timeout_s + 2 * MOTOR_PERIOD_S
     assert f["action"] == "log"
-    assert f["cleared_at_s"] is not None
+    # a second after the last unanswered request (a steady delay then reads as latency ~ the timeout)
+    assert 1.0 + 1.0 < f["cleared_at_s"] <= 1.5 + 1.0 + 0.01
+    assert out["counters"]["motor"]["lost_replies"] > 0
     no_fault(out, "motor-silent")
     assert out["stop"]["reason"] == "end of run"
     all_safe(out)
