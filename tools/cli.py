@@ -18,6 +18,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "kin": ("tools.cmd_kin", "tail kinematics: pose and drive angles for (theta, phi) or (gamma1, gamma2)"),
     "cpg": ("tools.cmd_cpg", "run the CPG alone and measure its swing (amplitude, direction, frequency, lag)"),
     "replay": ("tools.cmd_replay", "re-run the firmware against a run log and check it is identical"),
+    "plot": ("tools.cmd_plot", "draw a run log as PNG plots (CPG, actuators, IMU, attack angle, timing)"),
     "jog": ("tools.cmd_jog", "move one actuator by hand (servo angle, amplifier voltage); --dry-run prints what would be sent"),
     "strain": ("tools.cmd_strain", "calibrate the MFC fish's strain gauges (eq. 11), make test data, show a spine"),
 }
