@@ -1,0 +1,118 @@
+"""Serial-line faults at the cable: what each does to the bytes, seeded and repeatable, and
+unplugging/replugging as a tty does it (the handle is dead until reopened)."""
+from __future__ import annotations
+
+import random
+
+import pytest
+import serial
+
+from sim_hal.faults.line import CableTap, CorruptBytes, DropBytes, GarbageBursts, WrongBaud, cable_ends
+from sim_hal.serial_pipe import memory_pair
+
+DATA = bytes(range(256)) * 40  # 10 240 bytes
+
+
+def _through(effect, data=DATA, chunk=97):
+    dev, host = memory_pair("imu")
+    tap = CableTap.on(dev)
+    tap.effects.append(effect)
+    for i in range(0, len(data), chunk):
+        dev.write(data[i:i + chunk])
+    out = host.read(host.in_waiting)
+    tap.remove(effect)
+    assert dev.tap is None
+    dev.write(b"clean")
+    assert host.read(5) == b"clean"  # the cable is clean once the fault is gone
+    return out
+
+
+def test_dropped_bytes_are_lost_at_the_stated_rate_and_the_rest_keep_their_order():
+    e = DropBytes(0.1, random.Random(7))
+    out = _through(e)
+    assert len(out) + e.dropped == len(DATA)
+    assert 0.08 < e.dropped / len(DATA) < 0.12
+    it = iter(DATA)  # out is a subsequence of DATA
+    assert all(b in it for b in out)
+
+
+def test_corrupted_bytes_differ_by_one_bit():
+    e = CorruptBytes(0.05, random.Random(7))
+    out = _through(e)
+    assert len(out) == len(DATA)
+    diffs = [a ^ b for a, b in zip(out, DATA) if a != b]
+    assert len(diffs) == e.corrupted and 0.03 < e.corrupted / len(DATA) < 0.07
+    assert all(bin(d).count("1") == 1 for d in diffs)
+
+
+def test_a_garbage_burst_lands_inside_the_next_write():
+    e = GarbageBursts(64, random.Random(7))
+    e.arm()
+    e.arm()
+    dev, host = memory_pair("imu")
+    CableTap.on(dev).effects.append(e)
+    dev.write(b"A" * 50)
+    dev.write(b"B" * 50)
+    out = host.read(host.in_waiting)
+    assert len(out) == 100 + 128 and e.inserted == 128
+    assert out.endswith(b"B" * 50)  # both bursts went into the first write
+    assert out.count(b"A") >= 50
+
+
+def test_wrong_baud_turns_the_stream_into_framing_garbage_scaled_by_the_rate_ratio():
+    dev, host = memory_pair("imu", baudrate=9600)
+    dev.baudrate = 115200
+    e = WrongBaud(lambda: dev.baudrate, lambda: host.baudrate, random.Random(7))
+    CableTap.on(dev).effects.append(e)
+    dev.write(DATA)
+    got = host.read(host.in_waiting)
+    assert len(got) == int(len(DATA) * 9600 / 115200)
+    assert got != DATA[:len(got)]
+    dev.baudrate = 9600
+    dev.write(b"in step")
+    assert host.read(7) == b"in step"
+
+
+def test_the_same_seed_gives_the_same_bytes():
+    a = _through(CorruptBytes(0.05, random.Random("s")))
+    b = _through(CorruptBytes(0.05, random.Random("s")))
+    c = _through(CorruptBytes(0.05, random.Random("t")))
+    assert a == b != c
+
+
+def test_unplug_fails_reads_and_writes_and_replug_needs_a_reopen():
+    dev, host = memory_pair("imu")
+    dev.write(b"before")
+    host.unplug()
+    with pytest.raises(serial.SerialException, match="disconnected"):
+        host.read(1)
+    with pytest.raises(serial.SerialException):
+        host.in_waiting  # noqa: B018 - a real tty's ioctl fails too
+    with pytest.raises(serial.SerialException):
+        host.write(b"x")
+    dev.write(b"lost")
+    assert dev.bytes_dropped == 4
+    with pytest.raises(serial.SerialException, match="No such file"):
+        host.close()
+        host.open()  # the device node is gone while unplugged
+    host.replug()
+    with pytest.raises(serial.SerialException):
+        host.read(1)  # still the dead handle
+    host.close()
+    host.open()
+    assert host.reopens == 1 and host.in_waiting == 0  # what was in flight is gone
+    dev.write(b"after")
+    assert host.read(5) == b"after"
+
+
+def test_cable_ends_look_through_a_recorders_y_cable():
+    dev, host = memory_pair("imu")
+
+    class YEnd:  # what tools.runlog puts between the ends
+        def __init__(self, target):
+            self.target = target
+
+    host.peer = YEnd(dev)
+    assert cable_ends(host, "imu") == (host, dev)
+    with pytest.raises(TypeError, match="not an in-memory cable"):
+        cable_ends(object(), "imu")
