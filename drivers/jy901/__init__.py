@@ -1,0 +1,1 @@
+"""JY901 IMU (WitMotion standard protocol): codec, streaming parser, commands, driver."""

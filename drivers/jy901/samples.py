@@ -1,0 +1,251 @@
+"""Typed samples of every JY901 frame type, and the frame encoder.
+
+Samples are ``NamedTuple`` s (cheap to build in the parser's hot loop, immutable,
+``_asdict()`` for JSON); field names carry their units. ``TYPE`` is the frame
+type byte. :func:`encode` builds the 11-byte frame of a sample (the emulator and
+the tests use it), so decoding and encoding are one table.
+"""
+from __future__ import annotations
+
+import struct
+from typing import NamedTuple, Union
+
+from drivers.jy901 import protocol as p
+
+_I4 = struct.Struct("<4h")
+_U4 = struct.Struct("<4H")
+_ANG = struct.Struct("<3hH")
+_I2 = struct.Struct("<2i")
+_TIME = struct.Struct("<6BH")
+_GPS = struct.Struct("<hhI")
+_TEMP = p.TEMP_LSB_PER_C
+
+
+class TimeSample(NamedTuple):
+    TYPE = p.TIME
+    year: int
+    month: int
+    day: int
+    hour: int
+    minute: int
+    second: int
+    millisecond: int
+
+
+class Acceleration(NamedTuple):
+    TYPE = p.ACCEL
+    ax_g: float
+    ay_g: float
+    az_g: float
+    temperature_c: float
+
+
+class AngularRate(NamedTuple):
+    TYPE = p.RATE
+    wx_dps: float
+    wy_dps: float
+    wz_dps: float
+    temperature_c: float
+
+
+class Angles(NamedTuple):
+    """Z-Y-X Euler angles: R = Rz(yaw) Ry(pitch) Rx(roll); ``version`` on newer units."""
+
+    TYPE = p.ANGLES
+    roll_deg: float
+    pitch_deg: float
+    yaw_deg: float
+    version: int
+
+
+class Magnetometer(NamedTuple):
+    TYPE = p.MAG
+    hx_raw: int
+    hy_raw: int
+    hz_raw: int
+    temperature_c: float
+
+
+class PortStatus(NamedTuple):
+    TYPE = p.PORT
+    d0_raw: int
+    d1_raw: int
+    d2_raw: int
+    d3_raw: int
+
+
+class Pressure(NamedTuple):
+    TYPE = p.PRESSURE
+    pressure_pa: int
+    height_cm: int
+
+
+class LonLat(NamedTuple):
+    """Raw ``ddmm.mmmmm * 1e5`` values, and the same in decimal degrees."""
+
+    TYPE = p.LONLAT
+    lon_raw: int
+    lat_raw: int
+    lon_deg: float
+    lat_deg: float
+
+
+class GpsData(NamedTuple):
+    TYPE = p.GPS
+    gps_height_m: float
+    gps_yaw_deg: float
+    gps_speed_kmh: float
+
+
+class Quaternion(NamedTuple):
+    """Orientation quaternion (q0 = w, q1 = x, q2 = y, q3 = z)."""
+
+    TYPE = p.QUATERNION
+    q0: float
+    q1: float
+    q2: float
+    q3: float
+
+
+class Satellites(NamedTuple):
+    TYPE = p.SATELLITES
+    satellites: int
+    pdop: float
+    hdop: float
+    vdop: float
+
+
+class RegisterReply(NamedTuple):
+    """Reply to a register read (0x27): four consecutive registers from the one asked."""
+
+    TYPE = p.REGISTER
+    r0: int
+    r1: int
+    r2: int
+    r3: int
+
+
+class UnknownFrame(NamedTuple):
+    """A frame with a valid checksum and a type this codec does not know."""
+
+    type_id: int
+    payload: bytes
+
+    @property
+    def TYPE(self) -> int:  # noqa: N802 - same name as the class attribute of the others
+        return self.type_id
+
+
+Sample = Union[TimeSample, Acceleration, AngularRate, Angles, Magnetometer, PortStatus, Pressure,
+               LonLat, GpsData, Quaternion, Satellites, RegisterReply, UnknownFrame]
+
+SAMPLE_CLASSES: dict[int, type] = {
+    c.TYPE: c for c in (TimeSample, Acceleration, AngularRate, Angles, Magnetometer, PortStatus, Pressure,
+                        LonLat, GpsData, Quaternion, Satellites, RegisterReply)
+}
+
+
+def _ddmm_to_deg(raw: int) -> float:
+    sign = -1.0 if raw < 0 else 1.0
+    a = abs(raw)
+    return sign * (a // 10_000_000 + (a % 10_000_000) / 1e5 / 60.0)
+
+
+def decode_payload(type_id: int, payload: bytes) -> Sample:
+    """The typed sample of one frame's 8 data bytes (any type; never raises on 8 bytes)."""
+    if type_id in (p.ACCEL, p.RATE, p.ANGLES, p.QUATERNION, p.MAG):
+        a, b, c, d = _I4.unpack(payload)
+        if type_id == p.ACCEL:
+            return Acceleration(a * p.ACCEL_G_PER_LSB, b * p.ACCEL_G_PER_LSB, c * p.ACCEL_G_PER_LSB, d / _TEMP)
+        if type_id == p.RATE:
+            return AngularRate(a * p.RATE_DPS_PER_LSB, b * p.RATE_DPS_PER_LSB, c * p.RATE_DPS_PER_LSB, d / _TEMP)
+        if type_id == p.ANGLES:
+            return Angles(a * p.ANGLE_DEG_PER_LSB, b * p.ANGLE_DEG_PER_LSB, c * p.ANGLE_DEG_PER_LSB, d & 0xFFFF)
+        if type_id == p.QUATERNION:
+            return Quaternion(a * p.QUAT_PER_LSB, b * p.QUAT_PER_LSB, c * p.QUAT_PER_LSB, d * p.QUAT_PER_LSB)
+        return Magnetometer(a, b, c, d / _TEMP)
+    if type_id == p.TIME:
+        yy, mo, dd, hh, mi, ss, ms = _TIME.unpack(payload)
+        return TimeSample(2000 + yy, mo, dd, hh, mi, ss, ms)
+    if type_id == p.PORT:
+        return PortStatus(*_U4.unpack(payload))
+    if type_id == p.PRESSURE:
+        return Pressure(*_I2.unpack(payload))
+    if type_id == p.LONLAT:
+        lon, lat = _I2.unpack(payload)
+        return LonLat(lon, lat, _ddmm_to_deg(lon), _ddmm_to_deg(lat))
+    if type_id == p.GPS:
+        h, y, v = _GPS.unpack(payload)
+        return GpsData(h / 10, y / 10, v / 1000)
+    if type_id == p.SATELLITES:
+        n, pd, hd, vd = _I4.unpack(payload)
+        return Satellites(n, pd / 100, hd / 100, vd / 100)
+    if type_id == p.REGISTER:
+        return RegisterReply(*_U4.unpack(payload))
+    return UnknownFrame(type_id, bytes(payload))
+
+
+# ---- encoding ------------------------------------------------------------------------
+
+def frame(type_id: int, payload: bytes) -> bytes:
+    """``0x55 TYPE payload SUM`` for an 8-byte payload."""
+    if len(payload) != 8:
+        raise ValueError(f"a JY901 frame carries 8 data bytes, got {len(payload)}")
+    head = bytes((p.HEADER, type_id & 0xFF)) + payload
+    return head + bytes((sum(head) & 0xFF,))
+
+
+def _q(value: float, per_lsb: float) -> int:
+    """Round to the nearest raw count, saturating at the int16 range as the device does."""
+    raw = round(value / per_lsb)
+    return -32768 if raw < -32768 else 32767 if raw > 32767 else raw
+
+
+def _t(temperature_c: float) -> int:
+    return _q(temperature_c, 1 / _TEMP)
+
+
+def encode(sample: Sample) -> bytes:
+    """The frame that decodes to ``sample`` (to the resolution of the raw counts)."""
+    s = sample
+    if isinstance(s, Acceleration):
+        k = p.ACCEL_G_PER_LSB
+        data = _I4.pack(_q(s.ax_g, k), _q(s.ay_g, k), _q(s.az_g, k), _t(s.temperature_c))
+    elif isinstance(s, AngularRate):
+        k = p.RATE_DPS_PER_LSB
+        data = _I4.pack(_q(s.wx_dps, k), _q(s.wy_dps, k), _q(s.wz_dps, k), _t(s.temperature_c))
+    elif isinstance(s, Angles):
+        k = p.ANGLE_DEG_PER_LSB
+        data = _ANG.pack(_q(s.roll_deg, k), _q(s.pitch_deg, k), _q(s.yaw_deg, k), s.version & 0xFFFF)
+    elif isinstance(s, Quaternion):
+        k = p.QUAT_PER_LSB
+        data = _I4.pack(_q(s.q0, k), _q(s.q1, k), _q(s.q2, k), _q(s.q3, k))
+    elif isinstance(s, Magnetometer):
+        data = _I4.pack(s.hx_raw, s.hy_raw, s.hz_raw, _t(s.temperature_c))
+    elif isinstance(s, TimeSample):
+        data = _TIME.pack(s.year - 2000, s.month, s.day, s.hour, s.minute, s.second, s.millisecond)
+    elif isinstance(s, PortStatus):
+        data = _U4.pack(s.d0_raw, s.d1_raw, s.d2_raw, s.d3_raw)
+    elif isinstance(s, Pressure):
+        data = _I2.pack(s.pressure_pa, s.height_cm)
+    elif isinstance(s, LonLat):
+        data = _I2.pack(s.lon_raw, s.lat_raw)
+    elif isinstance(s, GpsData):
+        data = _GPS.pack(round(s.gps_height_m * 10), round(s.gps_yaw_deg * 10), round(s.gps_speed_kmh * 1000))
+    elif isinstance(s, Satellites):
+        data = _I4.pack(s.satellites, round(s.pdop * 100), round(s.hdop * 100), round(s.vdop * 100))
+    elif isinstance(s, RegisterReply):
+        data = _U4.pack(s.r0 & 0xFFFF, s.r1 & 0xFFFF, s.r2 & 0xFFFF, s.r3 & 0xFFFF)
+    elif isinstance(s, UnknownFrame):
+        data = s.payload
+    else:
+        raise TypeError(f"not a JY901 sample: {sample!r}")
+    return frame(s.TYPE, data)
+
+
+def as_dict(sample: Sample) -> dict[str, object]:
+    """``{"type": n, "name": ..., fields...}`` for JSON output."""
+    d: dict[str, object] = {"type": sample.TYPE, "name": p.TYPE_NAMES.get(sample.TYPE, "unknown")}
+    for k, v in sample._asdict().items():
+        d[k] = v.hex() if isinstance(v, bytes) else v
+    return d

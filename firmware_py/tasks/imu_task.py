@@ -1,0 +1,200 @@
+"""The IMU task: one JY901 on a serial port -> the ``imu.<name>`` topic, every run.
+
+Each run reads what the port has (never blocks), lets the driver advance its
+configuration (see ``drivers.jy901.device``), keeps the newest angles, rates,
+accelerations and quaternion with the time they were read, and publishes an
+:class:`ImuReading` with the age of the orientation. No orientation frame for
+``[imu] stale_timeout_ms`` (or none at all by ``startup_grace_ms`` after start)
+is the fault ``imu-stale:<name>`` with ``[imu] fault_action``; it clears when
+frames come back. A port that fails (unplugged) is ``imu-port:<name>``; a device
+whose configuration could not be verified is ``imu-config:<name>`` (logged: it
+may still stream).
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+import serial
+
+from drivers.jy901.device import Jy901Device, Phase
+from drivers.jy901.samples import Acceleration, Angles, AngularRate, Quaternion
+from firmware_py.config.imu import ImuConfig
+from firmware_py.profiles.common import BuildContext, Parts, task
+from firmware_py.supervisor import Supervisor
+from firmware_py.topics import Topics
+from hal.errors import HalError
+from hal.ports import Ports
+
+log = logging.getLogger(__name__)
+
+_MS = 1_000_000
+_REOPEN_NS = 1_000 * _MS
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class ImuReading:
+    """The newest values of one IMU (None until that frame type has arrived)."""
+
+    roll_deg: float | None
+    pitch_deg: float | None
+    yaw_deg: float | None
+    quaternion: tuple[float, float, float, float] | None
+    rates_dps: Vec3 | None
+    accel_g: Vec3 | None
+    temperature_c: float | None
+    t_ns: int | None            # when the newest orientation (angles or quaternion, as configured) was read
+    angles_t_ns: int | None
+    quaternion_t_ns: int | None
+    rates_t_ns: int | None
+    accel_t_ns: int | None
+    age_ms: float | None        # now - t_ns
+    stale: bool
+    frames: int
+
+
+class ImuTask:
+    def __init__(self, name: str, port_name: str, ports: Ports, topics: Topics, supervisor: Supervisor,
+                 cfg: ImuConfig) -> None:
+        self.name = f"imu_{name}"
+        self.imu = name
+        self.topic = f"imu.{name}"
+        self.port_name = port_name
+        self.ports = ports
+        self.topics = topics
+        self.supervisor = supervisor
+        self.cfg = cfg
+        self.device: Jy901Device | None = None
+        self._t0_ns: int | None = None
+        self._next_open_ns = 0
+        self._angles: Angles | None = None
+        self._quat: Quaternion | None = None
+        self._rates: AngularRate | None = None
+        self._accel: Acceleration | None = None
+        self._t: dict[str, int | None] = {"angles": None, "quaternion": None, "rates": None, "accel": None}
+        self._frames = 0
+        self._stale = False
+        self.stale_events = 0
+        self.port_errors = 0
+        self._config_reported = False
+
+    @property
+    def fault_stale(self) -> str:
+        return f"imu-stale:{self.imu}"
+
+    @property
+    def fault_port(self) -> str:
+        return f"imu-port:{self.imu}"
+
+    # ---- the task ------------------------------------------------------------------------
+    def run(self, now_ns: int) -> None:
+        if self._t0_ns is None:
+            self._t0_ns = now_ns
+        if self.device is None and now_ns >= self._next_open_ns:
+            self._open(now_ns)
+        if self.device is not None:
+            self._poll(now_ns)
+        self._check_stale(now_ns)
+        self.topics.publish(self.topic, self.reading(now_ns), now_ns)
+
+    def _open(self, now_ns: int) -> None:
+        try:
+            port = self.ports.serial(self.port_name)
+        except (HalError, serial.SerialException, OSError) as exc:
+            self._port_failed(now_ns, f"cannot open: {exc}")
+            return
+        self.device = Jy901Device(port, self.cfg.device, self.imu)
+        self.device.start(now_ns)
+
+    def _port_failed(self, now_ns: int, detail: str) -> None:
+        self.port_errors += 1
+        self._next_open_ns = now_ns + _REOPEN_NS
+        self.supervisor.report(self.fault_port, f"{self.port_name}: {detail}", self.cfg.fault_action, source=self.name)
+
+    def _poll(self, now_ns: int) -> None:
+        dev = self.device
+        assert dev is not None
+        try:
+            samples = dev.poll(now_ns)
+        except (serial.SerialException, OSError) as exc:
+            self._port_failed(now_ns, f"read failed: {exc}")
+            return
+        if self.supervisor.active(self.fault_port):
+            self.supervisor.clear(self.fault_port)
+        for s in samples:
+            kind = type(s)
+            if kind is Angles:
+                self._angles = s
+                self._t["angles"] = now_ns
+            elif kind is Quaternion:
+                self._quat = s
+                self._t["quaternion"] = now_ns
+            elif kind is AngularRate:
+                self._rates = s
+                self._t["rates"] = now_ns
+            elif kind is Acceleration:
+                self._accel = s
+                self._t["accel"] = now_ns
+        self._frames += len(samples)
+        if dev.phase is Phase.FAILED and not self._config_reported and dev.result is not None:
+            self._config_reported = True
+            self.supervisor.report(f"imu-config:{self.imu}", dev.result.detail, "log", source=self.name)
+
+    def _check_stale(self, now_ns: int) -> None:
+        t = self._t[self.cfg.orientation]
+        assert self._t0_ns is not None
+        if t is None:
+            since_start_ms = (now_ns - self._t0_ns) / _MS
+            stale = since_start_ms > max(self.cfg.startup_grace_ms, self.cfg.stale_timeout_ms)
+            detail = f"no {self.cfg.orientation} frame from {self.port_name} in {since_start_ms:.0f} ms since start"
+        else:
+            age_ms = (now_ns - t) / _MS
+            stale = age_ms > self.cfg.stale_timeout_ms
+            detail = f"no {self.cfg.orientation} frame from {self.port_name} for {age_ms:.0f} ms (limit {self.cfg.stale_timeout_ms:g} ms)"
+        if stale and not self._stale:
+            self.stale_events += 1
+            self.supervisor.report(self.fault_stale, detail, self.cfg.fault_action, source=self.name)
+        elif not stale and self._stale:
+            self.supervisor.clear(self.fault_stale)
+        self._stale = stale
+
+    # ---- values --------------------------------------------------------------------------
+    def reading(self, now_ns: int) -> ImuReading:
+        a, q, w, g = self._angles, self._quat, self._rates, self._accel
+        t = self._t[self.cfg.orientation]
+        temp = g.temperature_c if g is not None else (w.temperature_c if w is not None else None)
+        return ImuReading(
+            roll_deg=a.roll_deg if a else None, pitch_deg=a.pitch_deg if a else None, yaw_deg=a.yaw_deg if a else None,
+            quaternion=(q.q0, q.q1, q.q2, q.q3) if q else None,
+            rates_dps=(w.wx_dps, w.wy_dps, w.wz_dps) if w else None,
+            accel_g=(g.ax_g, g.ay_g, g.az_g) if g else None,
+            temperature_c=temp, t_ns=t, angles_t_ns=self._t["angles"], quaternion_t_ns=self._t["quaternion"],
+            rates_t_ns=self._t["rates"], accel_t_ns=self._t["accel"],
+            age_ms=None if t is None else (now_ns - t) / _MS, stale=self._stale, frames=self._frames)
+
+    def counters(self) -> dict[str, Any]:
+        c: dict[str, Any] = {"frames": self._frames, "stale_events": self.stale_events, "port_errors": self.port_errors}
+        if self.device is not None:
+            c.update(self.device.counters())
+            c["port_baud"] = int(self.device.port.baudrate)
+            if self.device.result is not None:
+                c["config"] = self.device.result.detail
+        return c
+
+
+def install(ctx: BuildContext, parts: Parts) -> list[ImuTask]:
+    """The IMU rows of the dolphin's table: imu_peduncle (and imu_fluke unless disabled)."""
+    cfg: ImuConfig = ctx.config.imu
+    made = []
+    for k, (which, port) in enumerate((("peduncle", cfg.peduncle_port), ("fluke", cfg.fluke_port))):
+        if which == "fluke" and not cfg.fluke_enabled:
+            continue
+        t = ImuTask(which, port, ctx.ports, ctx.topics, ctx.supervisor, cfg)
+        parts.tasks.append(task(ctx, t.name, t.run, period_ms=2, priority=20 + k, budget_us=250))
+        parts.reporters.append(t)
+        parts.objects[t.name] = t
+        made.append(t)
+    return made

@@ -1,0 +1,204 @@
+"""The tendon-driven tail, its passive joint, and what its two IMUs see (SPEC §9).
+
+* **Tendons and tail**: the drive angles (servo gamma1, motor gamma2, pushed in by
+  their emulators) map to the peduncle's (theta, phi) through eq. 7 with the
+  plant's own a, b, eps, delta, r (``firmware_py.models.kinematics`` with the
+  plant's :class:`KinematicParams`). The tendons are taken as stiff: no lag.
+* **Passive joint**: the fluke's deflection follows the peduncle's through a
+  second-order spring-damper, per bending component (yaw xi1 = theta cos phi, pitch
+  xi2 = theta sin phi)::
+
+      beta'' = wn^2 (xi - beta) - 2 zeta wn beta'
+
+  so beta lags theta and, above the natural frequency (1.5 Hz by default, where
+  seed 000 sees the thrust fall), can no longer follow. Integrated with
+  semi-implicit Euler in sub-steps of at most ``step_ms``.
+* **IMUs**: the peduncle IMU sees R(theta, phi) (eq. 4), the fluke IMU
+  R(|beta|, angle of beta), as Z-Y-X Euler angles plus a per-axis bias and white
+  noise; rates are the body angular velocity (finite difference of R), accelerations
+  gravity in the sensor frame (the swing's own acceleration is left out), all with
+  noise seeded from ``[plant] seed``.
+"""
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass, field
+from typing import Literal
+
+from firmware_py.models import imu_pose
+from firmware_py.models.kinematics import KinematicParams, Mat3, joint_from_drive_deg, rotation
+from drivers.jy901 import protocol as jp
+
+Which = Literal["peduncle", "fluke"]
+_EARTH_FIELD = (200.0, 0.0, -400.0)  # magnetometer counts in the base frame
+
+
+@dataclass(frozen=True, slots=True)
+class TailPlantConfig:
+    """``[plant.tail]``: the tail's "true" geometry and passive joint."""
+
+    l_mm: float = field(default=210.0, metadata={"min": 10.0, "max": 2000.0, "unit": "mm", "doc": "spine length"})
+    r_mm: float = field(default=40.0, metadata={"min": 1.0, "max": 500.0, "unit": "mm", "doc": "traction-disc radius"})
+    eps_rad: float = field(default=0.1232, metadata={"min": 0.0, "max": 1.5, "unit": "rad", "doc": "yaw tendon slant"})
+    delta_rad: float = field(default=0.1512, metadata={"min": 0.0, "max": 1.5, "unit": "rad", "doc": "pitch tendon slant"})
+    a_mm: float = field(default=40.9421, metadata={"min": 1.0, "max": 500.0, "unit": "mm", "doc": "pitch tendon offset (true value)"})
+    b_mm: float = field(default=46.3431, metadata={"min": 1.0, "max": 500.0, "unit": "mm", "doc": "yaw tendon offset (true value)"})
+    joint_natural_hz: float = field(default=1.5, metadata={"min": 0.05, "max": 50.0, "unit": "Hz", "doc": "passive joint natural frequency"})
+    joint_damping: float = field(default=0.4, metadata={"min": 0.0, "max": 5.0, "doc": "passive joint damping ratio"})
+    step_ms: float = field(default=0.5, metadata={"min": 0.01, "max": 5.0, "unit": "ms", "doc": "longest integration sub-step"})
+
+    @property
+    def kinematics(self) -> KinematicParams:
+        return KinematicParams(l_mm=self.l_mm, r_mm=self.r_mm, eps_rad=self.eps_rad, delta_rad=self.delta_rad,
+                               a_mm=self.a_mm, b_mm=self.b_mm)
+
+
+@dataclass(frozen=True, slots=True)
+class ImuPlantConfig:
+    """``[plant.imu]``: the simulated JY901s: what they measure and how they start."""
+
+    angle_noise_deg: float = field(default=0.05, metadata={"min": 0.0, "max": 10.0, "unit": "deg", "doc": "white noise per Euler angle (1 sigma)"})
+    rate_noise_dps: float = field(default=0.2, metadata={"min": 0.0, "max": 100.0, "unit": "deg/s", "doc": "white noise per rate axis"})
+    accel_noise_g: float = field(default=0.003, metadata={"min": 0.0, "max": 1.0, "unit": "g", "doc": "white noise per accel axis"})
+    peduncle_bias_deg: tuple[float, float, float] = field(default=(0.0, 0.0, 0.0), metadata={"unit": "deg", "doc": "roll, pitch, yaw bias of the peduncle IMU"})
+    fluke_bias_deg: tuple[float, float, float] = field(default=(0.0, 0.0, 0.0), metadata={"unit": "deg", "doc": "roll, pitch, yaw bias of the fluke IMU"})
+    temperature_c: float = field(default=24.5, metadata={"min": -40.0, "max": 85.0, "unit": "C", "doc": "chip temperature reported"})
+    factory_baud: int = field(default=9600, metadata={"choices": jp.BAUDS, "doc": "bit rate at power-up (until a saved one)"})
+    factory_rate_hz: float = field(default=10.0, metadata={"choices": jp.RATES_HZ, "unit": "Hz", "doc": "output rate at power-up"})
+    factory_content: tuple[str, ...] = field(default=("accel", "rate", "angles", "mag"), metadata={"doc": "outputs at power-up"})
+    tx_buffer_bytes: int = field(default=256, metadata={"min": 11, "max": 65536, "doc": "device UART buffer; a frame set that does not fit is dropped"})
+    baud_mismatch: Literal["garble", "ignore"] = field(default="garble", metadata={"doc": "bytes at a bit rate the other end is not set to arrive as garbage"})
+    version: int = field(default=0x1F3C, metadata={"min": 0, "max": 65535, "doc": "firmware version in the angle frame"})
+
+    def __post_init__(self) -> None:
+        jp.rsw_from_content(self.factory_content)
+
+
+@dataclass(frozen=True, slots=True)
+class ImuMeasurement:
+    """One sample of an IMU, as the device would encode it."""
+
+    roll_deg: float
+    pitch_deg: float
+    yaw_deg: float
+    quaternion: tuple[float, float, float, float]
+    rates_dps: tuple[float, float, float]
+    accel_g: tuple[float, float, float]
+    mag_raw: tuple[int, int, int]
+
+
+@dataclass(frozen=True, slots=True)
+class TailState:
+    t_ns: int
+    gamma1_deg: float
+    gamma2_deg: float
+    theta_deg: float
+    phi_deg: float
+    beta_yaw_deg: float    # fluke deflection components (same axes as xi1, xi2)
+    beta_pitch_deg: float
+
+
+class TailPlant:
+    """Advanced lazily to the time its sensors are read (``advance_to``)."""
+
+    def __init__(self, cfg: TailPlantConfig | None = None, imu: ImuPlantConfig | None = None, seed: int = 1) -> None:
+        self.cfg = cfg or TailPlantConfig()
+        self.imu = imu or ImuPlantConfig()
+        self.params = self.cfg.kinematics
+        self._wn = 2.0 * math.pi * self.cfg.joint_natural_hz
+        self._zeta = self.cfg.joint_damping
+        self._step_ns = max(1, round(self.cfg.step_ms * 1e6))
+        self._rng = {w: random.Random(f"caudal:{seed}:imu:{w}") for w in ("peduncle", "fluke")}
+        self.gamma1_deg = 0.0
+        self.gamma2_deg = 0.0
+        self._t_ns: int | None = None
+        self._beta = [0.0, 0.0]
+        self._beta_dot = [0.0, 0.0]
+        self._r: dict[str, Mat3] = {"peduncle": imu_pose.IDENTITY, "fluke": imu_pose.IDENTITY}
+        self._omega: dict[str, tuple[float, float, float]] = {"peduncle": (0.0, 0.0, 0.0), "fluke": (0.0, 0.0, 0.0)}
+
+    # ---- inputs from the actuator emulators -------------------------------------------
+    def set_gamma1_deg(self, angle_deg: float) -> None:
+        """The servo's actual output angle (yaw tendons)."""
+        if math.isfinite(angle_deg):
+            self.gamma1_deg = float(angle_deg)
+
+    def set_gamma2_deg(self, angle_deg: float) -> None:
+        """The motor's actual output angle (pitch tendons)."""
+        if math.isfinite(angle_deg):
+            self.gamma2_deg = float(angle_deg)
+
+    # ---- dynamics ------------------------------------------------------------------------
+    def joint_deg(self) -> tuple[float, float]:
+        """(theta_deg >= 0, phi_deg) of the peduncle for the current drive angles (eq. 7)."""
+        return joint_from_drive_deg(self.gamma1_deg, self.gamma2_deg, self.params)
+
+    def advance_to(self, now_ns: int) -> None:
+        """Integrate the passive joint up to ``now_ns`` (drive angles held since the last call)."""
+        if self._t_ns is None:
+            self._t_ns = now_ns
+            self._update_orientations(0)
+            return
+        dt_total = now_ns - self._t_ns
+        if dt_total <= 0:
+            return
+        theta, phi = self.joint_deg()
+        xi = (theta * math.cos(math.radians(phi)), theta * math.sin(math.radians(phi)))
+        wn2, c = self._wn * self._wn, 2.0 * self._zeta * self._wn
+        left = dt_total
+        while left > 0:
+            h = min(left, self._step_ns) / 1e9
+            for k in (0, 1):
+                self._beta_dot[k] += h * (wn2 * (xi[k] - self._beta[k]) - c * self._beta_dot[k])
+                self._beta[k] += h * self._beta_dot[k]
+            left -= self._step_ns
+        self._t_ns = now_ns
+        self._update_orientations(dt_total)
+
+    def _update_orientations(self, dt_ns: int) -> None:
+        theta, phi = self.joint_deg()
+        by, bz = self._beta
+        new = {"peduncle": rotation(math.radians(theta), math.radians(phi)),
+               "fluke": rotation(math.radians(math.hypot(by, bz)), math.atan2(bz, by))}
+        for w, r in new.items():
+            if dt_ns > 0:
+                m = imu_pose.matmul(imu_pose.transpose(self._r[w]), r)
+                k = math.degrees(1.0) * 1e9 / dt_ns
+                self._omega[w] = (0.5 * (m[2][1] - m[1][2]) * k, 0.5 * (m[0][2] - m[2][0]) * k,
+                                  0.5 * (m[1][0] - m[0][1]) * k)
+            self._r[w] = r
+
+    def state(self) -> TailState:
+        theta, phi = self.joint_deg()
+        return TailState(self._t_ns or 0, self.gamma1_deg, self.gamma2_deg, theta, phi, self._beta[0], self._beta[1])
+
+    def beta_deg(self) -> tuple[float, float]:
+        """(|beta| >= 0, plane angle of beta) of the fluke, degrees."""
+        by, bz = self._beta
+        return math.hypot(by, bz), math.degrees(math.atan2(bz, by))
+
+    def true_orientation(self, which: Which) -> Mat3:
+        return self._r[which]
+
+    # ---- sensors -------------------------------------------------------------------------
+    def measure(self, which: Which) -> ImuMeasurement:
+        """What the ``which`` IMU reads now: truth + bias + seeded noise."""
+        g = self._rng[which].gauss
+        cfg = self.imu
+        bias = cfg.peduncle_bias_deg if which == "peduncle" else cfg.fluke_bias_deg
+        r = self._r[which]
+        roll, pitch, yaw = imu_pose.euler_deg_from_matrix(r)
+        sa = cfg.angle_noise_deg
+        roll += bias[0] + (g(0.0, sa) if sa else 0.0)
+        pitch += bias[1] + (g(0.0, sa) if sa else 0.0)
+        yaw += bias[2] + (g(0.0, sa) if sa else 0.0)
+        noisy = imu_pose.matrix_from_euler_deg(roll, pitch, yaw)
+        e = imu_pose.euler_deg_from_matrix(noisy)  # back in range after the noise
+        sr, sg = cfg.rate_noise_dps, cfg.accel_noise_g
+        w = self._omega[which]
+        rates = tuple(v + (g(0.0, sr) if sr else 0.0) for v in w)
+        accel = tuple(noisy[2][i] + (g(0.0, sg) if sg else 0.0) for i in range(3))
+        mag = tuple(round(sum(noisy[j][i] * _EARTH_FIELD[j] for j in range(3))) for i in range(3))
+        return ImuMeasurement(e[0], e[1], e[2], imu_pose.quaternion_from_matrix(noisy),
+                              rates, accel, mag)  # type: ignore[arg-type]
