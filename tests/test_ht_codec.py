@@ -78,33 +78,23 @@ def test_reads_have_no_data() -> None:
 
 
 # ---- every command round-trips ---------------------------------------------------------------
+@pytest.mark.parametrize("direction", ["request", "reply"])
 @pytest.mark.parametrize("name", COMMANDS)
 @settings(max_examples=40, deadline=None)
 @given(data=st.data(), motor_id=st.integers(0, 15))
-def test_request_round_trip(name: str, data: st.DataObject, motor_id: int) -> None:
+def test_round_trip(name: str, direction: str, data: st.DataObject, motor_id: int) -> None:
     c = HT_PROTOCOL.command(name)
-    values = data.draw(_values(c.request))
-    f = HT_CODEC.encode_request(name, motor_id, **values)
-    assert len(f.data) == c.request_dlc
-    d = HT_CODEC.decode_request(f.arbitration_id, f.data)
+    fields, dlc = (c.request, c.request_dlc) if direction == "request" else (c.reply, c.reply_dlc)
+    encode, decode = ((HT_CODEC.encode_request, HT_CODEC.decode_request) if direction == "request"
+                      else (HT_CODEC.encode_reply, HT_CODEC.decode_reply))
+    values = data.draw(_values(fields))
+    f = encode(name, motor_id, **values)
+    assert len(f.data) == dlc and f.arbitration_id == (c.code << 4) | motor_id
+    d = decode(f.arbitration_id, f.data)
     assert (d.command, d.code, d.motor_id) == (name, c.code, motor_id)
-    for k, v in values.items():
-        assert d.values[k] == pytest.approx(v, abs=1e-9)
-
-
-@pytest.mark.parametrize("name", COMMANDS)
-@settings(max_examples=40, deadline=None)
-@given(data=st.data(), motor_id=st.integers(0, 15))
-def test_reply_round_trip(name: str, data: st.DataObject, motor_id: int) -> None:
-    c = HT_PROTOCOL.command(name)
-    values = data.draw(_values(c.reply))
-    f = HT_CODEC.encode_reply(name, motor_id, **values)
-    assert len(f.data) == c.reply_dlc
-    d = HT_CODEC.decode_reply(f.arbitration_id, f.data)
-    assert d.command == name and d.motor_id == motor_id
-    for f in c.reply:
-        assert d.values[f.name] == pytest.approx(values[f.name], abs=1e-9)
-        assert isinstance(d.values[f.name], int) == f.integer
+    for fld in fields:
+        assert d.values[fld.name] == pytest.approx(values[fld.name], abs=1e-9)
+        assert isinstance(d.values[fld.name], int) == fld.integer
 
 
 def test_padding_bytes_are_ignored_but_short_frames_refused() -> None:

@@ -58,28 +58,18 @@ def _draw(data: st.DataObject, fields) -> dict[str, int | float]:  # type: ignor
     return out
 
 
+@pytest.mark.parametrize("direction", ["reply", "request"])
 @pytest.mark.parametrize("name", COMMANDS)
 @settings(max_examples=30, deadline=None)
 @given(data=st.data())
-def test_cantools_decodes_our_replies_to_our_values(name: str, data: st.DataObject,
-                                                    replies_db: cantools.database.Database) -> None:
+def test_cantools_decodes_our_frames_to_our_values(name: str, direction: str, data: st.DataObject,
+                                                   replies_db: cantools.database.Database,
+                                                   requests_db: cantools.database.Database) -> None:
     c = HT_PROTOCOL.command(name)
-    f = HT_CODEC.encode_reply(name, 1, **_draw(data, c.reply))
-    ours = dict(HT_CODEC.decode_reply(f.arbitration_id, f.data).values)
-    theirs = replies_db.decode_message(f.arbitration_id, f.data, decode_choices=False)
-    assert theirs == ours
-
-
-@pytest.mark.parametrize("name", COMMANDS)
-@settings(max_examples=30, deadline=None)
-@given(data=st.data())
-def test_cantools_decodes_our_requests_to_our_values(name: str, data: st.DataObject,
-                                                     requests_db: cantools.database.Database) -> None:
-    c = HT_PROTOCOL.command(name)
-    f = HT_CODEC.encode_request(name, 1, **_draw(data, c.request))
-    ours = dict(HT_CODEC.decode_request(f.arbitration_id, f.data).values)
-    theirs = requests_db.decode_message(f.arbitration_id, f.data, decode_choices=False)
-    assert theirs == ours
+    encode, decode, db = ((HT_CODEC.encode_reply, HT_CODEC.decode_reply, replies_db) if direction == "reply"
+                          else (HT_CODEC.encode_request, HT_CODEC.decode_request, requests_db))
+    f = encode(name, 1, **_draw(data, c.reply if direction == "reply" else c.request))
+    assert db.decode_message(f.arbitration_id, f.data, decode_choices=False) == dict(decode(f.arbitration_id, f.data).values)
 
 
 def test_cantools_encodes_what_we_decode(replies_db: cantools.database.Database) -> None:
