@@ -12,6 +12,7 @@ from firmware_py.config.schema import load_section
 from sim_hal.ht_motor_plant import MotorPlantConfig
 from sim_hal.mfc_plant import MfcPlantConfig
 from sim_hal.servo_plant import ServoPlantConfig
+from sim_hal.plant.tail import ImuPlantConfig, TailPlantConfig
 
 
 @dataclass(frozen=True, slots=True)
@@ -20,6 +21,8 @@ class PlantConfig:
     motor: MotorPlantConfig = field(default_factory=MotorPlantConfig)
     servo: ServoPlantConfig = field(default_factory=ServoPlantConfig)
     mfc: MfcPlantConfig = field(default_factory=MfcPlantConfig)
+    tail: TailPlantConfig = field(default_factory=TailPlantConfig)
+    imu: ImuPlantConfig = field(default_factory=ImuPlantConfig)
 
 
 def load_plant_config(table: dict[str, Any]) -> PlantConfig:

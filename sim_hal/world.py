@@ -23,6 +23,7 @@ from sim_hal.faults import FaultInjector, FaultPorts
 from sim_hal.plant_config import PlantConfig, load_plant_config
 from sim_hal.ht_motor_emulator import HtMotorEmulator
 from sim_hal import mfc_plant, servo_plant
+from sim_hal import jy901_emulator
 
 log = logging.getLogger(__name__)
 _ids = itertools.count(1)
@@ -93,6 +94,7 @@ def _build_dolphin(world: SimWorld) -> None:
     world.ports.add("can", "motor", world.open_can)
     world.add_device(HtMotorEmulator.for_world(world))
     servo_plant.install(world)  # PWM port 'servo' + the HS-7940TN plant
+    jy901_emulator.install(world)  # world.tail (TailPlant) + two JY901s on serial 'imu_peduncle', 'imu_fluke'
 
 
 def _build_mfc_fish(world: SimWorld) -> None:
