@@ -9,6 +9,9 @@ cpg             1 ms     10        100 us  Hopf CPG (eq. 8) -> cpg.output xi1/xi
 ik              1 ms     11        100 us  xi -> gamma1/gamma2 (eq. 6), clamped -> ik.setpoint
 motor           2 ms     45        300 us  gamma2 -> HT-S-6025 position on CAN, motor.feedback
 servo           10 ms    40        100 us  gamma1 -> HS-7940TN pulse on PWM 'servo', servo.output
+imu_peduncle    2 ms     20        250 us  JY901 at the peduncle end -> imu.peduncle (config, staleness)
+imu_fluke       2 ms     21        250 us  JY901 on the fluke -> imu.fluke
+attack          2 ms     25        150 us  theta, phi, beta, attack angle alpha = 90 - |theta - beta| -> tail.pose
 supervisor      10 ms    200       200 us  watchdogs, faults
 ==============  =======  ========  ======  =====================================
 
@@ -20,6 +23,7 @@ from firmware_py.profiles.common import BuildContext, Parts, task
 from firmware_py.tasks import cpg_task, ik_task
 from firmware_py.tasks import motor_task
 from firmware_py.tasks import servo_task
+from firmware_py.tasks import attack_task, imu_task
 from firmware_py.tasks.supervisor_task import SupervisorTask
 
 
@@ -32,4 +36,6 @@ def build(ctx: BuildContext) -> Parts:
     ik_task.install(ctx, parts)  # ik row + reporter (clamp counters)
     motor_task.install(ctx, parts)  # motor row + actuators/reporters
     servo_task.install(ctx, parts)  # servo row + actuator/reporter
+    imu_task.install(ctx, parts)  # imu_peduncle, imu_fluke rows + reporters
+    attack_task.install(ctx, parts)  # attack row: tail.pose
     return parts
