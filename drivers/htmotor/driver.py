@@ -32,8 +32,6 @@ from drivers.htmotor.state import (DriverFault, MotorBusError, MotorCommandError
 log = logging.getLogger(__name__)
 
 Mode = Literal["off", "position", "speed", "power", "origin"]
-_POSITION_REPLIES = ("read_position", "motor_off", "origin_multi_turn", "origin_shortest",
-                     "open_loop_power", "speed", "absolute_position", "relative_position")
 _MAX_FRAMES_PER_POLL = 4096
 _QUIET_NS = 1_000_000_000  # error frames / lost replies: their fault clears after 1 s without any
 
@@ -301,7 +299,8 @@ class HtMotor:
 
     def _update(self, command: str, v: Any, now: int, tx_ns: int | None) -> None:
         s = self.state
-        if command in _POSITION_REPLIES:
+        # by the reply's fields, not by command: the table says which command answers with what
+        if "multi_turn_counts" in v:
             self.state = _replace(s, angle_deg=v["multi_turn_counts"] / self._cpd,
                                   speed_rpm=self._sign * v["speed_rpm"] / self.cfg.gear_ratio,
                                   single_turn_counts=v["single_turn_counts"],
@@ -309,7 +308,7 @@ class HtMotor:
                                   position_request_ns=tx_ns)
             if command == "motor_off" and self.mode == "off" and self._off_sent_ns is not None:
                 self.off_confirmed = True
-        elif command in ("read_status", "clear_faults"):
+        elif "fault_code" in v:
             self.state = _replace(s, voltage_v=v["voltage_v"], current_a=v["current_a"], temperature_c=v["temperature_c"],
                                   fault_code=v["fault_code"], run_state=v["run_state"], status_ns=now)
             code = v["fault_code"]
