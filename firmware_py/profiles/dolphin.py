@@ -12,6 +12,7 @@ servo           10 ms    40        100 us  gamma1 -> HS-7940TN pulse on PWM 'ser
 imu_peduncle    2 ms     20        250 us  JY901 at the peduncle end -> imu.peduncle (config, staleness)
 imu_fluke       2 ms     21        250 us  JY901 on the fluke -> imu.fluke
 attack          2 ms     25        150 us  theta, phi, beta, attack angle alpha = 90 - |theta - beta| -> tail.pose
+mavlink         10 ms    150       600 us  MAVLink 2 link (only with a link): telemetry, params, commands
 supervisor      10 ms    200       200 us  watchdogs, faults
 ==============  =======  ========  ======  =====================================
 
@@ -20,6 +21,7 @@ Rows are added by the parts that exist; ``[tasks.NAME]`` overrides a row.
 from __future__ import annotations
 
 from firmware_py.profiles.common import BuildContext, Parts, task
+from firmware_py.link import attach_link
 from firmware_py.tasks import cpg_task, ik_task
 from firmware_py.tasks import motor_task
 from firmware_py.tasks import servo_task
@@ -38,4 +40,5 @@ def build(ctx: BuildContext) -> Parts:
     servo_task.install(ctx, parts)  # servo row + actuator/reporter
     imu_task.install(ctx, parts)  # imu_peduncle, imu_fluke rows + reporters
     attack_task.install(ctx, parts)  # attack row: tail.pose
+    attach_link(ctx, parts)  # mavlink row, only when [mavlink] url is set (or caudal run --mavlink)
     return parts

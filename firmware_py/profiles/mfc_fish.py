@@ -8,12 +8,14 @@ task            period   priority  budget  does
 strain          5 ms     10        400 us  ADC strain1/2 -> eps1, eps2 -> spine (eqs. 5-12), mfc.spine
 mfc_drive       5 ms     20        150 us  X1, X2 (eqs. 3-4) -> complementary channel volts, mfc.drive
 amplifier       5 ms     30        300 us  amp1..amp4 through the HV interlock, amp.output
+mavlink         10 ms    150       600 us  MAVLink 2 link (only with a link): telemetry, params, commands
 supervisor      10 ms    200       200 us  watchdogs, faults
 ==============  =======  ========  ======  =====================================
 """
 from __future__ import annotations
 
 from firmware_py.profiles.common import BuildContext, Parts, task
+from firmware_py.link import attach_link
 from firmware_py.tasks.amp_task import AmpTask
 from firmware_py.tasks.mfc_drive_task import MfcDriveTask
 from firmware_py.tasks.strain_task import StrainTask
@@ -34,4 +36,5 @@ def build(ctx: BuildContext) -> Parts:
     parts.actuators.append(amp)
     parts.reporters += [amp, drive, strain]
     parts.objects.update(mfc_drive=drive, amplifier=amp, strain=strain)  # mfc_drive.set_command: the link's entry
+    attach_link(ctx, parts)  # mavlink row, only when [mavlink] url is set (or caudal run --mavlink)
     return parts
