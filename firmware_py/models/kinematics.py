@@ -101,11 +101,11 @@ def rotation(theta_rad: float, phi_rad: float) -> Mat3:
     """R = Rx(phi) Rz(theta) Rx(-phi) of eq. 4, as three rows."""
     ct, st = math.cos(theta_rad), math.sin(theta_rad)
     cp, sp = math.cos(phi_rad), math.sin(phi_rad)
-    vt = 1.0 - ct
+    vt = 2.0 * math.sin(0.5 * theta_rad) ** 2  # 1 - cos theta without cancellation
     return (
         (ct, -cp * st, -sp * st),
-        (cp * st, sp * sp + cp * cp * ct, -cp * sp * vt),
-        (sp * st, -cp * sp * vt, sp * sp * ct + cp * cp),
+        (cp * st, 1.0 - cp * cp * vt, -cp * sp * vt),  # = s^2 phi + c^2 phi c theta, exact at theta = 0
+        (sp * st, -cp * sp * vt, 1.0 - sp * sp * vt),
     )
 
 
@@ -178,11 +178,11 @@ def rotation_np(theta_rad: ArrayLike, phi_rad: ArrayLike) -> NDArray[np.float64]
     """R for arrays of poses: shape (..., 3, 3)."""
     t, f = np.broadcast_arrays(np.asarray(theta_rad, dtype=float), np.asarray(phi_rad, dtype=float))
     ct, st, cp, sp = np.cos(t), np.sin(t), np.cos(f), np.sin(f)
-    vt = 1.0 - ct
+    vt = 2.0 * np.sin(0.5 * t) ** 2
     rows = [
         [ct, -cp * st, -sp * st],
-        [cp * st, sp * sp + cp * cp * ct, -cp * sp * vt],
-        [sp * st, -cp * sp * vt, sp * sp * ct + cp * cp],
+        [cp * st, 1.0 - cp * cp * vt, -cp * sp * vt],
+        [sp * st, -cp * sp * vt, 1.0 - sp * sp * vt],
     ]
     return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
 
