@@ -1,0 +1,1 @@
+"""The seeds' experiments on the robot (real or simulated): identification, verification."""

@@ -1,0 +1,96 @@
+"""Changing a few keys of a TOML configuration file, keeping the rest of it as the user wrote it.
+
+:func:`set_keys` rewrites only the lines of the keys it sets (inside their
+``[table]``), keeps every comment and the order, adds what is missing; the
+result is validated with the firmware's own loader before anyone writes it.
+:func:`unified_diff` shows the change; :func:`write_atomically` writes it (the
+old file kept as ``FILE.bak``).
+"""
+from __future__ import annotations
+
+import difflib
+import os
+import re
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from firmware_py.config import ConfigError, RobotConfig, parse_config
+
+_HEADER = re.compile(r"^\s*\[([^\[\]]+)\]\s*(#.*)?$")
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    raise TypeError(f"cannot write {v!r} as a TOML value")
+
+
+def set_keys(text: str, table: str, values: dict[str, Any]) -> str:
+    """``text`` with ``[table]``'s keys set to ``values`` (added where missing)."""
+    lines = text.splitlines()
+    start = end = None
+    for i, ln in enumerate(lines):
+        m = _HEADER.match(ln)
+        if m is None:
+            continue
+        if start is not None:
+            end = i
+            break
+        if m.group(1).strip() == table:
+            start = i
+    todo = dict(values)
+    if start is None:
+        out = lines[:]
+        if out and out[-1].strip():
+            out.append("")
+        out.append(f"[{table}]")
+        out += [f"{k} = {_fmt(v)}" for k, v in todo.items()]
+        return "\n".join(out) + "\n"
+    end = len(lines) if end is None else end
+    body = lines[start + 1:end]
+    for j, ln in enumerate(body):
+        for k in list(todo):
+            m = re.match(rf"^(\s*){re.escape(k)}\s*=\s*[^#]*?(\s*#.*)?$", ln)
+            if m:
+                body[j] = f"{m.group(1)}{k} = {_fmt(todo.pop(k))}{m.group(2) or ''}"
+    last = len(body)
+    while last > 0 and not body[last - 1].strip():
+        last -= 1  # add new keys after the table's last key, before its trailing blank lines
+    body[last:last] = [f"{k} = {_fmt(v)}" for k, v in todo.items()]
+    return "\n".join(lines[:start + 1] + body + lines[end:]) + "\n"
+
+
+def validate(text: str, source: str) -> RobotConfig:
+    """The configuration ``text`` parses to (raises ConfigError naming what is wrong)."""
+    try:
+        table = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("(file)", source, f"valid TOML ({exc})") from None
+    return parse_config(table, source)
+
+
+def unified_diff(old: str, new: str, name: str) -> str:
+    return "".join(difflib.unified_diff(old.splitlines(keepends=True), new.splitlines(keepends=True),
+                                        fromfile=f"{name} (now)", tofile=f"{name} (identified)"))
+
+
+def write_atomically(path: Path, text: str) -> Path | None:
+    """Write ``text`` to ``path`` (via a temporary file and a rename); returns the backup, if any."""
+    backup = None
+    if path.exists():
+        backup = path.with_name(path.name + ".bak")
+        backup.write_bytes(path.read_bytes())
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return backup
