@@ -101,25 +101,22 @@ class Calibration:
 
     def volts_to_pulse_us(self, volts: float) -> float:
         """Pulse for ``volts``; the table's ends extend flat (clamped), never extrapolated."""
-        v, p = self.volts, self.pulses_us
-        if not volts > v[0]:  # also NaN -> the lowest point; callers reject NaN before this
-            return p[0]
-        if volts >= v[-1]:
-            return p[-1]
-        i = bisect.bisect_right(v, volts)
-        f = (volts - v[i - 1]) / (v[i] - v[i - 1])
-        return p[i - 1] + f * (p[i] - p[i - 1])
+        return _interp(volts, self.volts, self.pulses_us)
 
     def pulse_us_to_volts(self, pulse_us: float) -> float:
         """Voltage that a pulse of ``pulse_us`` commands (flat beyond the table's ends)."""
-        v, p = self.volts, self.pulses_us
-        if not pulse_us > p[0]:
-            return v[0]
-        if pulse_us >= p[-1]:
-            return v[-1]
-        i = bisect.bisect_right(p, pulse_us)
-        f = (pulse_us - p[i - 1]) / (p[i] - p[i - 1])
-        return v[i - 1] + f * (v[i] - v[i - 1])
+        return _interp(pulse_us, self.pulses_us, self.volts)
 
     def pulse_ns_to_volts(self, pulse_ns: int) -> float:
         return self.pulse_us_to_volts(pulse_ns / 1000.0)
+
+
+def _interp(x: float, xs: tuple[float, ...], ys: tuple[float, ...]) -> float:
+    """Piecewise-linear y(x) on increasing ``xs``, flat beyond the ends (NaN gives the first point)."""
+    if not x > xs[0]:
+        return ys[0]
+    if x >= xs[-1]:
+        return ys[-1]
+    i = bisect.bisect_right(xs, x)
+    f = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
+    return ys[i - 1] + f * (ys[i] - ys[i - 1])
