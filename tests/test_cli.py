@@ -29,7 +29,7 @@ def test_run_json_is_one_object_with_the_contract_fields(caudal):
         assert key in s
     assert s["profile"] == "dolphin" and s["hal"] == "sim"
     assert s["ticks"] >= 10000
-    assert s["sim_time_s"] == 10.0
+    assert s["sim_time_s"] >= 10.0  # the safe stop at the end adds its ticks
     for t in s["tasks"].values():
         assert {"runs", "overruns", "run_us_p50", "run_us_p99"} <= set(t)
     assert isinstance(s["faults"], list)
@@ -37,7 +37,7 @@ def test_run_json_is_one_object_with_the_contract_fields(caudal):
 
 def test_run_mfc_fish_profile(caudal):
     s = json.loads(run(caudal, "run", "--profile", "mfc-fish", "--duration", "1", "--json").stdout)
-    assert s["profile"] == "mfc-fish" and s["ticks"] == 1000
+    assert s["profile"] == "mfc-fish" and s["ticks"] >= 1000
 
 
 def test_run_human_summary_has_a_task_table(caudal):
@@ -71,7 +71,7 @@ def test_config_dump_check_explain(caudal, tmp_path):
 
 def test_realtime_sim_is_paced_by_the_wall_clock(caudal):
     s = json.loads(run(caudal, "run", "--realtime", "--duration", "1", "--json").stdout)
-    assert s["realtime"] is True and s["sim_time_s"] == 1.0
+    assert s["realtime"] is True and s["sim_time_s"] >= 1.0
     # pacing, not speed: a real-time run can never finish before its simulated time
     assert s["wall_time_s"] >= 0.99
     assert "tick_late_us_p50" in s and "skipped_ticks" in s
