@@ -19,6 +19,8 @@ from pymavlink.dialects.v20 import common as mav2
 from firmware_py.config import load_config, parse_config
 from firmware_py.config.schema import to_table
 from firmware_py.link import LinkTask
+from firmware_py.firmware import Firmware
+from sim_hal.world import SimWorld
 from tools.runner import Session, open_session
 
 
@@ -86,7 +88,7 @@ class Rig:
         t = to_table(load_config(profile=profile))
         t["mavlink"] = {**t["mavlink"], "url": f"udpout:127.0.0.1:{port}", **mavlink}
         self.config = parse_config(t)
-        self.session: Session = open_session(self.config, hal="sim", realtime=realtime)
+        self.session: Session = _session(self.config, realtime)
         self.fw = self.session.firmware
         if before_tick is not None:
             self.fw.scheduler.add_before_tick(before_tick)
@@ -104,6 +106,10 @@ class Rig:
             if self.gcs is not None:
                 self.gcs.tick = sch.tick
                 self.gcs.poll()
+
+    def mark(self) -> int:
+        """The ``since`` for what arrives from now on (a message is logged with the tick count after its step)."""
+        return self.fw.scheduler.tick + 1
 
     def until(self, pred: Callable[[], Any], max_ticks: int = 5000, **kw: Any) -> Any:
         for _ in range(max_ticks):
@@ -124,6 +130,17 @@ class Rig:
             self.session.close()
             if self.gcs is not None:
                 self.gcs.close()
+
+
+def _session(cfg: Any, realtime: bool) -> Session:
+    """open_session, but in real time without SCHED_FIFO/mlockall (they would stay on pytest's thread)."""
+    if not realtime:
+        return open_session(cfg, hal="sim")
+    world = SimWorld(cfg, cfg.robot.profile, realtime=True)
+    fw = Firmware(cfg, world.ports, cfg.robot.profile)
+    fw.scheduler.add_before_tick(world.step)
+    fw.start()
+    return Session(fw, world, "sim", True, None)
 
 
 def sliding_max(bytes_log: list[tuple[int, int]], window_ticks: int) -> int:

@@ -136,7 +136,7 @@ def test_sys_status_and_statustext_report_faults(rig: Rig) -> None:
     outputs = mav2.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
     assert before.onboard_control_sensors_present & outputs and before.onboard_control_sensors_health & outputs
     assert before.errors_count1 == 0
-    since = rig.fw.scheduler.tick
+    since = rig.mark()
     rig.fw.supervisor.report("motor-silent", "no reply for 50 ms", "hold", source="test")
     rig.step(1100)
     after = rig.gcs.of("SYS_STATUS", since)[-1]

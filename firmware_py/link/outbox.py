@@ -41,6 +41,25 @@ class Outbox:
         self.deferred: dict[str, int] = {}
         self.replies: deque[Any] = deque()
         self.replies_dropped = 0
+        self._warm_up(key)
+
+    @staticmethod
+    def _warm_up(key: SigningKey | None) -> None:
+        """Pack one of each message we send, so that no activation pays pymavlink's first-use costs."""
+        scratch = mav2.MAVLink(None, 1, 1)
+        if key is not None:
+            scratch.signing.secret_key, scratch.signing.sign_outgoing = key.secret, True
+        for msg in (mav2.MAVLink_heartbeat_message(0, 0, 0, 0, 0, 3),
+                    mav2.MAVLink_sys_status_message(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0),
+                    mav2.MAVLink_attitude_message(0, 0, 0, 0, 0, 0, 0),
+                    mav2.MAVLink_named_value_float_message(0, b"X", 0),
+                    mav2.MAVLink_debug_vect_message(b"X", 0, 0, 0, 0),
+                    mav2.MAVLink_servo_output_raw_message(0, 0, *([0] * 16)),
+                    mav2.MAVLink_actuator_output_status_message(0, 0, [0.0] * 32),
+                    mav2.MAVLink_param_value_message(b"X", 0, 9, 1, 0),
+                    mav2.MAVLink_statustext_message(6, b"X"),
+                    mav2.MAVLink_command_ack_message(0, 0, 0, 0, 0, 0)):
+            msg.pack(scratch)
 
     @property
     def rate_bps(self) -> float:

@@ -7,8 +7,8 @@ active), FLIGHT_TERMINATION (a safe stop of the firmware is under way),
 POWEROFF (finalised); ``custom_mode`` 0 = swinging, 1 = swing paused.
 
 SYS_STATUS: a sensor is *present* when its topic exists, *enabled* when
-present (outputs: while armed), *healthy* when its topic is fresh and no
-active fault names it. ``errors_count1`` = active faults, ``errors_count2`` =
+present (outputs: while armed), *healthy* when its topic is fresh (newer than
+0.5 s, not marked ``stale`` or not ``valid``) and no active fault names it. ``errors_count1`` = active faults, ``errors_count2`` =
 faults recorded, ``errors_count3`` = messages refused by signing,
 ``errors_count4`` = commands refused; ``errors_comm`` = bad frames received.
 Every new fault is also sent once as a STATUSTEXT.
@@ -81,7 +81,8 @@ def sys_status(topics: Topics, supervisor: Supervisor, armed: bool, now_ns: int,
         present |= bits
         if armed or not output:
             enabled |= bits
-        fresh = any(now_ns - s.t_ns <= FRESH_NS for s in samples)
+        fresh = any(now_ns - s.t_ns <= FRESH_NS and getattr(s.value, "stale", False) is not True
+                    and getattr(s.value, "valid", True) is not False for s in samples)
         faulted = any(w in n for n in active for w in words + tuple(names))
         if fresh and not faulted:
             health |= bits

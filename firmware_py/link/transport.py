@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import os
+import socket
 from typing import Any, Protocol
 
 import serial
@@ -58,6 +59,14 @@ class NetworkTransport:
                                 "no other program holds the port (ss -lunp)") from exc
         self.description = url.text
         self._server = bool(getattr(self.conn, "udp_server", False))
+        dest = getattr(self.conn, "destination_addr", None)
+        if dest is not None and not self._server:  # resolve now: the resolver's first call takes ~1 ms
+            try:
+                self.conn.destination_addr = (socket.gethostbyname(dest[0]), dest[1])
+                self.conn.resolved_destination_addr = self.conn.destination_addr[0]
+            except OSError as exc:
+                self.conn.close()
+                raise LinkOpenError(f"cannot resolve {dest[0]!r} in {url.text!r} ({exc})") from exc
         self.dropped_bytes = 0
         self.io_errors = 0
 
