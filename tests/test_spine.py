@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, strategies as st
 
 from firmware_py.config.mfc import StrainConfig
-from firmware_py.models.spine import GaugeParams, SpineGeometry, rotations_deg, spine_xy
+from firmware_py.models.spine import GaugeParams, SpineGeometry, rotations_deg, spine_points, spine_xy
 from firmware_py.tasks.strain_task import spine_from_gauges
 
 G = SpineGeometry()
@@ -86,3 +86,11 @@ def test_strain_task_computation():
     big = StrainConfig(k1_per_v=0.05)
     assert spine_from_gauges(0.2, 1.6, big).over_limit  # a 45-degree segment is beyond the model
     assert rotations_deg(0.0081 * 1.65, 0.0)[0] == pytest.approx(math.degrees(0.0081 * 1.65 * L / B))
+
+
+@given(e1=st.floats(-0.01, 0.01), e2=st.floats(-0.01, 0.01),
+       ls=st.lists(st.floats(-10.0, 200.0), min_size=1, max_size=12))
+def test_the_tasks_float_path_equals_the_numpy_model(e1, e2, ls):
+    pts = spine_points(ls, e1, e2)
+    x, y = spine_xy(ls, e1, e2)
+    assert np.allclose([p[0] for p in pts], x, atol=1e-9) and np.allclose([p[1] for p in pts], y, atol=1e-9)

@@ -18,6 +18,7 @@ Functions take numpy arrays and broadcast (markers × tests for the fit).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,6 +86,37 @@ def spine_xy(l_mm: ArrayLike, eps1: ArrayLike, eps2: ArrayLike,
     yo = yL + sb * u + cb * v
     on_one = l <= L
     return np.where(on_one, x1, xo) + 0.0 * k2, np.where(on_one, y1, yo) + 0.0 * k2  # + 0*k2: the full broadcast shape
+
+
+def _sinc_f(a: float) -> float:
+    return 1.0 - a * a / 6.0 if abs(a) < 1e-4 else math.sin(a) / a
+
+
+def spine_points(l_mm: list[float], eps1: float, eps2: float,
+                 geom: SpineGeometry = SpineGeometry()) -> list[tuple[float, float]]:
+    """:func:`spine_xy` for one pair of strains, in plain floats (the 1 kHz task's path).
+
+    Same equations; about four times faster than numpy for a handful of points.
+    """
+    L, z, total = geom.segment_mm, geom.passive_mm, geom.length_mm
+    k1, k2 = eps1 / geom.b_mm, eps2 / geom.b_mm
+    beta = k1 * L
+    cb, sb = math.cos(beta), math.sin(beta)
+    xL, yL = L * _sinc_f(beta), L * math.sin(0.5 * beta) * _sinc_f(0.5 * beta)
+    out = []
+    for l in l_mm:
+        l = min(max(l, 0.0), total)
+        if l <= L:
+            a = k1 * l
+            out.append((l * _sinc_f(a), l * math.sin(0.5 * a) * _sinc_f(0.5 * a)))
+            continue
+        s2 = min(l - L, z)
+        s3 = min(max(l - L - z, 0.0), L)
+        g = k2 * s3
+        u = s2 + s3 * _sinc_f(g)
+        v = s3 * math.sin(0.5 * g) * _sinc_f(0.5 * g)
+        out.append((xL + cb * u - sb * v, yL + sb * u + cb * v))
+    return out
 
 
 def rotations_deg(eps1: ArrayLike, eps2: ArrayLike, geom: SpineGeometry = SpineGeometry()) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -5,7 +5,7 @@ Task table (priority 0 runs first in a tick):
 ==============  =======  ========  ======  =====================================
 task            period   priority  budget  does
 ==============  =======  ========  ======  =====================================
-strain          5 ms     10        400 us  ADC strain1/2 -> eps1, eps2 -> spine (eqs. 5-12), mfc.spine
+strain          1 ms     10        400 us  ADC strain1/2 -> eps1, eps2 -> spine (eqs. 5-12), mfc.spine each tick
 mfc_drive       5 ms     20        150 us  X1, X2 (eqs. 3-4) -> complementary channel volts, mfc.drive
 amplifier       5 ms     30        300 us  amp1..amp4 through the HV interlock, amp.output
 mavlink         10 ms    150       600 us  MAVLink 2 link (only with a link): telemetry, params, commands
@@ -30,7 +30,7 @@ def build(ctx: BuildContext) -> Parts:
     strain = StrainTask(ctx, ctx.config.strain)
     drive = MfcDriveTask(ctx.topics, ctx.lifecycle, ctx.config.mfc)
     amp = AmpTask(ctx, ctx.config.amplifier)  # the amplifier period is the PWM frame (5 ms)
-    parts.tasks.append(task(ctx, "strain", strain.run, period_ms=5, priority=10, budget_us=400))
+    parts.tasks.append(task(ctx, "strain", strain.run, period_ms=1, priority=10, budget_us=400))
     parts.tasks.append(task(ctx, "mfc_drive", drive.run, period_ms=5, priority=20, budget_us=150))
     parts.tasks.append(task(ctx, "amplifier", amp.run, period_ms=5, priority=30, budget_us=300))
     parts.actuators.append(amp)
