@@ -31,6 +31,7 @@ log = logging.getLogger(__name__)
 
 _MS = 1_000_000
 _REOPEN_NS = 1_000 * _MS
+_LINE_QUIET_NS = 1_000 * _MS  # imu-line clears after this long without a bad byte
 
 Vec3 = tuple[float, float, float]
 
@@ -80,6 +81,9 @@ class ImuTask:
         self.stale_events = 0
         self.port_errors = 0
         self._config_reported = False
+        self._reopen = False  # the port failed: close and reopen it (an unplugged tty must be reopened)
+        self._bad_bytes = 0  # checksum errors + skipped bytes of the current device's parser
+        self._bad_ns: int | None = None
 
     @property
     def fault_stale(self) -> str:
@@ -88,6 +92,10 @@ class ImuTask:
     @property
     def fault_port(self) -> str:
         return f"imu-port:{self.imu}"
+
+    @property
+    def fault_line(self) -> str:
+        return f"imu-line:{self.imu}"
 
     # ---- the task ------------------------------------------------------------------------
     def run(self, now_ns: int) -> None:
@@ -103,9 +111,14 @@ class ImuTask:
     def _open(self, now_ns: int) -> None:
         try:
             port = self.ports.serial(self.port_name)
+            if self._reopen:
+                port.close()
+                port.open()
         except (HalError, serial.SerialException, OSError) as exc:
             self._port_failed(now_ns, f"cannot open: {exc}")
             return
+        self._reopen = False
+        self._bad_bytes = 0
         self.device = Jy901Device(port, self.cfg.device, self.imu)
         self.device.start(now_ns)
 
@@ -121,9 +134,12 @@ class ImuTask:
             samples = dev.poll(now_ns)
         except (serial.SerialException, OSError) as exc:
             self._port_failed(now_ns, f"read failed: {exc}")
+            self.device = None  # reopened after _REOPEN_NS
+            self._reopen = True
             return
         if self.supervisor.active(self.fault_port):
             self.supervisor.clear(self.fault_port)
+        self._check_line(dev, now_ns)
         for s in samples:
             kind = type(s)
             if kind is Angles:
@@ -142,6 +158,22 @@ class ImuTask:
         if dev.phase is Phase.FAILED and not self._config_reported and dev.result is not None:
             self._config_reported = True
             self.supervisor.report(f"imu-config:{self.imu}", dev.result.detail, "log", source=self.name)
+
+    def _check_line(self, dev: Jy901Device, now_ns: int) -> None:
+        """Bad bytes once configured and streaming (garbage at start-up and across the device's
+        baud change is normal): a noisy line or a wrong baud rate."""
+        p = dev.parser
+        bad = p.checksum_errors + p.bytes_skipped
+        if bad > self._bad_bytes and self._frames and not dev.configuring:
+            self._bad_ns = now_ns
+            self.supervisor.report(self.fault_line, f"{self.port_name}: {bad - self._bad_bytes} bad bytes "
+                                   f"({p.checksum_errors} checksum errors, {p.bytes_skipped} bytes skipped so far): "
+                                   "a noisy line or a wrong baud rate; the frames that check out are used",
+                                   "log", source=self.name)
+        elif self._bad_ns is not None and now_ns - self._bad_ns > _LINE_QUIET_NS:
+            self._bad_ns = None
+            self.supervisor.clear(self.fault_line)
+        self._bad_bytes = bad
 
     def _check_stale(self, now_ns: int) -> None:
         t = self._t[self.cfg.orientation]
