@@ -101,7 +101,8 @@ class WrongBaudFault(LineFault):
         self._rng = env.rng
         super().__init__(env, p["port"], "both", self._effect)
         self._host, self._dev = self.host, self.dev
-        self.baud = p["baud"] or (115200 if self.host.baudrate != 115200 else 9600)
+        self._asked = p["baud"]
+        self.baud = 0  # decided when the fault goes on: the firmware may have changed the port's rate by then
         self._saved = self.dev.baudrate
 
     def _effect(self, end: Any, other: Any) -> WrongBaud:
@@ -109,6 +110,7 @@ class WrongBaudFault(LineFault):
 
     def apply(self, now_ns: int) -> None:
         self._saved = self._dev.baudrate
+        self.baud = self._asked or (115200 if self._host.baudrate != 115200 else 9600)
         self._dev.baudrate = self.baud
         super().apply(now_ns)
 
