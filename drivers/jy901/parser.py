@@ -32,8 +32,8 @@ from collections import Counter
 from typing import Any
 
 from drivers.jy901 import protocol as p
-from drivers.jy901.samples import (Acceleration, Angles, AngularRate, Quaternion, Sample,
-                                   decode_payload)
+from drivers.jy901.samples import (Acceleration, Angles, AngularRate, Magnetometer, Quaternion, Sample,
+                                   TimeSample, decode_payload)
 
 _RAW = struct.Struct("<xB4hx")  # type, four int16 (the common layout), skip header and sum
 _PACK4 = struct.Struct("<4h").pack
@@ -174,8 +174,7 @@ class Jy901Parser:
                 return i
             self.bytes_skipped += best - i
             self.resyncs += 1
-            self._decode(buf[best:best + 11], out)
-            i = best + 11
+            i = best  # decoded by the in-sync run that starts here
             self._synced = True
         return i
 
@@ -275,7 +274,7 @@ class Jy901Parser:
             self._fold_types()
         app = out.append
         new = tuple.__new__
-        ang, acc, rate, quat = Angles, Acceleration, AngularRate, Quaternion
+        ang, acc, rate, quat, mag, tim = Angles, Acceleration, AngularRate, Quaternion, Magnetometer, TimeSample
         ks, kg, kr, kq = _AS, _GS, _RS, _QS
         for t, a, b, c, d in _RAW.iter_unpack(block):
             if t == 0x53:
@@ -286,6 +285,11 @@ class Jy901Parser:
                 app(new(rate, (a * kr, b * kr, c * kr, d / 100)))
             elif t == 0x59:
                 app(new(quat, (a * kq, b * kq, c * kq, d * kq)))
+            elif t == 0x54:
+                app(new(mag, (a, b, c, d / 100)))
+            elif t == 0x50:
+                app(new(tim, (2000 + (a & 0xFF), a >> 8 & 0xFF, b & 0xFF, b >> 8 & 0xFF, c & 0xFF, c >> 8 & 0xFF,
+                              d & 0xFFFF)))
             else:
                 if t not in _KNOWN:
                     self.unknown_types += 1
