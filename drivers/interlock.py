@@ -190,6 +190,11 @@ class AmpInterlock:
         return self._count
 
     @property
+    def pulse_ns(self) -> int | None:
+        """The pulse on the port as far as the interlock knows (None before the first write)."""
+        return self._pulse_ns if self._count is not None else None
+
+    @property
     def at_safe_level(self) -> bool:
         return self._count == self.safe_count and self._port_ok()
 

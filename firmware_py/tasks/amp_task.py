@@ -124,9 +124,12 @@ class AmpTask:
         return all(il.at_safe_level and not il.armed for il in self.interlocks)
 
     def final_state(self) -> dict[str, Any]:
-        chans = {il.channel: {"volts_applied": round(il.volts_applied, 3), "pulse_us": il.timing.counts_to_int_ns(il.cmpa) / 1e3
-                              if il.cmpa is not None else 0.0, "cmpa": il.cmpa, "armed": il.armed,
-                              "at_safe_level": il.at_safe_level, "fault": il.fault} for il in self.interlocks}
+        chans = {}
+        for il in self.interlocks:
+            written = il.pulse_ns is not None
+            chans[il.channel] = {"volts_applied": round(il.volts_applied, 3) if written else None,
+                                 "pulse_us": il.pulse_ns / 1e3 if il.pulse_ns is not None else None,
+                                 "cmpa": il.cmpa, "armed": il.armed, "at_safe_level": il.at_safe_level, "fault": il.fault}
         return {"safe": self.is_safe(), "safe_volts": self.cfg.safe_volts, "channels": chans}
 
     # ---- Reporter ----------------------------------------------------------------
