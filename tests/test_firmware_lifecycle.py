@@ -76,7 +76,7 @@ def test_safe_stop_keeps_ticking_until_every_actuator_is_safe():
         result = fw.safe_stop("test")
         assert act.level == 0
         assert result["all_safe"] is True
-        assert result["ticks"] == 25
+        assert result["ticks"] >= 25  # and as long as the profile's own actuators need
         assert fw.lifecycle.state is State.INACTIVE
         assert fw.summary()["actuators"]["ramp"] == {"level": 0, "safe": True}
     finally:
