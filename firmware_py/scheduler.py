@@ -24,6 +24,7 @@ log = logging.getLogger(__name__)
 OverrunPolicy = Literal["count", "warn", "fault"]
 LatePolicy = Literal["skip", "catch-up"]
 TickHook = Callable[[int, int], None]  # (tick, now_ns)
+WARN_AFTER_CONSECUTIVE = 3
 
 
 class SchedulerError(Exception):
@@ -62,7 +63,7 @@ class TaskReport:
 class TaskStats:
     """Per-task counters and histograms, fixed memory."""
 
-    __slots__ = ("runs", "overruns", "errors", "run_us", "late_us", "overrun_logged")
+    __slots__ = ("runs", "overruns", "errors", "run_us", "late_us", "overrun_logged", "consecutive")
 
     def __init__(self) -> None:
         self.runs = 0
@@ -71,6 +72,7 @@ class TaskStats:
         self.run_us = LogHistogram()
         self.late_us = LogHistogram()
         self.overrun_logged = False
+        self.consecutive = 0
 
 
 class _Entry:
@@ -196,6 +198,8 @@ class Scheduler:
             st.run_us.add(dt_us)
             if dt_us > e.spec.budget_us:
                 self._overrun(e, dt_us)
+            else:
+                st.consecutive = 0
         for hook in self._after:
             hook(k, deadline)
         self.tick += 1
@@ -208,10 +212,13 @@ class Scheduler:
     def _overrun(self, e: _Entry, dt_us: float) -> None:
         st = e.stats
         st.overruns += 1
-        if self.overrun_policy == "warn" and not st.overrun_logged:
+        st.consecutive += 1
+        # one overrun is usually the host preempting us; three in a row is the task
+        if self.overrun_policy == "warn" and st.consecutive >= WARN_AFTER_CONSECUTIVE and not st.overrun_logged:
             st.overrun_logged = True
-            log.warning("task %s ran %.0f us, over its %.0f us budget (further overruns are counted, not logged)",
-                        e.spec.name, dt_us, e.spec.budget_us)
+            log.warning("task %s overran %d times in a row (last %.0f us, budget %.0f us); "
+                        "further overruns are counted in the summary, not logged",
+                        e.spec.name, st.consecutive, dt_us, e.spec.budget_us)
         elif self.overrun_policy == "fault" and self.on_fault is not None:
             self.on_fault(e.spec.name, f"ran {dt_us:.0f} us, budget {e.spec.budget_us:.0f} us")
 

@@ -94,7 +94,23 @@ def test_warn_policy_logs_once_per_task(monkeypatch, caplog):
     with caplog.at_level("WARNING"):
         s.run(duration_s=0.05)
     assert s.reports()[0].overruns == 50
-    assert sum("over its" in r.message for r in caplog.records) == 1
+    assert sum("overran" in r.message for r in caplog.records) == 1
+
+
+def test_warn_policy_ignores_isolated_overruns(monkeypatch, caplog):
+    """A lone overrun is most often the host preempting the process: counted, not shouted."""
+    timer = FakeTimer(monkeypatch)
+    n = {"k": 0}
+
+    def every_other(t):
+        n["k"] += 1
+        timer.spend_us(500 if n["k"] % 2 else 10)
+
+    s = Scheduler(VirtualClock(), [spec("t", 0.001, 1, every_other, budget_us=100)], overrun_policy="warn")
+    with caplog.at_level("WARNING"):
+        s.run(duration_s=0.05)
+    assert s.reports()[0].overruns == 25
+    assert not any("overran" in r.message for r in caplog.records)
 
 
 def test_a_crashing_task_is_counted_and_handed_on_the_loop_goes_on():
