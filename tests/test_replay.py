@@ -41,6 +41,7 @@ def test_replay_of_an_untouched_log_is_identical(recorded):
     assert r["identical"] is True and r["difference"] is None
     assert r["ticks"] == r["recorded_ticks"] == m["ticks"]
     assert r["can_frames"] == m["can_frames"] > 0
+    assert r["serial_bytes"] > 0  # the IMU bytes the firmware got, and the configuration it wrote to them
     human = _replay_cli(recorded)
     assert human.returncode == 0 and human.stdout.startswith("replay: identical:")
 
@@ -119,6 +120,34 @@ def test_a_safe_stop_asked_by_a_fault_replays_at_the_same_tick(tmp_path):
     assert r.identical, r.difference and r.difference.describe()
     stop_ticks = [t["k"] for t in RunLog(d).ticks() if t.get("life") == "stopping"]
     assert stop_ticks and stop_ticks[0] < summary["ticks"]
+
+
+@pytest.mark.parametrize("fault", ["imu-unplug@0.1+0.15", "imu-corrupt@0.1+0.2:0.05", "clock-stall@0.2+0.02",
+                                   "pwm-fail@0.1+0.05"])
+def test_faults_on_the_lines_and_the_clock_replay_identically(tmp_path, fault):
+    d = tmp_path / "f"
+    _record(d, "--fault", fault)
+    r = replay(d)
+    assert r.identical, r.difference and r.difference.describe()
+    assert r.ticks == r.recorded_ticks > 0
+
+
+def test_the_mfc_fish_replays_from_its_adc_readings(tmp_path):
+    d = tmp_path / "fish"
+    _record(d, "--profile", "mfc-fish")
+    m = json.loads((d / "manifest.json").read_text())
+    assert m["ports"]["adc.strain1"]["recorded"] and m["ports"]["pwm.amp1"]["recorded"]
+    r = replay(d)
+    assert r.identical, r.difference and r.difference.describe()
+    # change one recorded strain reading: the strain task's spine differs from that tick on
+    rows = (d / "ticks.jsonl").read_text().splitlines()
+    k = next(i for i, ln in enumerate(rows) if i > 100 and '"adc":{"strain1"' in ln)
+    t = json.loads(rows[k])
+    t["adc"]["strain1"] = 3.0
+    rows[k] = json.dumps(t, separators=(",", ":"))
+    (d / "ticks.jsonl").write_text("\n".join(rows) + "\n")
+    r = replay(d)
+    assert not r.identical and r.difference.tick >= t["k"]
 
 
 def test_a_fault_inside_the_can_controller_makes_the_log_not_replayable(tmp_path):

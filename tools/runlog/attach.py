@@ -46,10 +46,20 @@ class _GapDrain:
         pass
 
 
+def _port_names(session: Any, kind: str) -> list[str]:
+    """The ports to record: in the simulator every port the world offers (the firmware may open one
+    later, an IMU task on its first run: the simulated ports are made in advance, so handing one out
+    early changes nothing); on real hardware only those the firmware has opened."""
+    ports = session.firmware.ports
+    if session.world is not None:
+        return ports.names(kind)
+    return sorted(n for k, n in ports.opened() if k == kind)
+
+
 def _can_sources(session: Any, notes: dict[str, dict[str, Any]]) -> list[CanSource]:
     fw = session.firmware
     out: list[CanSource] = []
-    names = sorted(n for k, n in fw.ports.opened() if k == "can")
+    names = _port_names(session, "can")
     if session.world is not None:
         world = session.world
         if names:
@@ -77,9 +87,7 @@ def _can_sources(session: Any, notes: dict[str, dict[str, Any]]) -> list[CanSour
 def _serial_taps(session: Any, notes: dict[str, dict[str, Any]]) -> list[CableTap]:
     fw = session.firmware
     taps = []
-    for kind, n in sorted(fw.ports.opened()):
-        if kind != "serial":
-            continue
+    for n in _port_names(session, "serial"):
         tap = serial_tap(n, fw.ports.serial(n))
         if tap is None:
             notes[f"serial.{n}"] = {"recorded": False, "why": "a real or pty serial line cannot be tapped from outside the firmware"}
@@ -92,16 +100,16 @@ def _serial_taps(session: Any, notes: dict[str, dict[str, Any]]) -> list[CableTa
 def _pwm_adc(session: Any, notes: dict[str, dict[str, Any]]) -> tuple[dict[str, Any], dict[str, Any]]:
     fw = session.firmware
     pwm, adc = {}, {}
-    for kind, n in sorted(fw.ports.opened()):
-        if kind == "pwm":
-            pwm[n] = fw.ports.pwm(n)
-            notes[f"pwm.{n}"] = {"recorded": True, "how": "output state after each tick's tasks"}
-        elif kind == "adc":
-            if session.world is not None:
-                adc[n] = fw.ports.adc(n)
-                notes[f"adc.{n}"] = {"recorded": True, "how": "the simulated reading, after the world stepped"}
-            else:
-                notes[f"adc.{n}"] = {"recorded": False, "why": "reading a real converter again would add a conversion the firmware does not make"}
+    for n in _port_names(session, "pwm"):
+        pwm[n] = fw.ports.pwm(n)
+        notes[f"pwm.{n}"] = {"recorded": True, "how": "output state after each tick's tasks"}
+    for n in _port_names(session, "adc"):
+        if session.world is not None:
+            adc[n] = fw.ports.adc(n)
+            notes[f"adc.{n}"] = {"recorded": True, "how": "the simulated reading, after the world stepped"}
+        else:
+            notes[f"adc.{n}"] = {"recorded": False,
+                                 "why": "reading a real converter again would add a conversion the firmware does not make"}
     return pwm, adc
 
 
@@ -188,8 +196,17 @@ class RunRecording:
                 out.append(item.spec.text)
         return out
 
+    def _late_ports(self) -> list[str]:
+        """Ports the firmware opened after the recording started, which it could not tap."""
+        return sorted(f"{k}.{n}" for k, n in self.fw.ports.opened() if f"{k}.{n}" not in self.notes)
+
     def _outcome(self) -> dict[str, Any]:
         fw = self.fw
+        for key in self._late_ports():
+            self.notes[key] = {"recorded": False, "why": "opened by the firmware after the recording started"}
+            if self.manifest["replayable"] and key.split(".")[0] in ("can", "serial", "adc"):
+                self.manifest["replayable"] = False
+                self.manifest["not_replayable_because"] = f"{key} was opened after the recording started"
         inside = self._unreplayable_faults()
         if inside and self.manifest["replayable"]:
             self.manifest["replayable"] = False

@@ -215,6 +215,7 @@ def replay(root: str | Path, on_progress: Any = None) -> ReplayResult:
     ports, made = _ports(log, clock)
     fw = Firmware(cfg, ports, m["profile"])
     sink = CompareSink(log.records())
+    clock.peek = sink.peek
     try:
         for kind, name in ports.opened():
             if not any(k == f"{kind}.{name}" for k in m.get("ports", {})):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 from collections import deque
+from collections.abc import Callable
 from typing import Any
 
 import can
@@ -80,11 +81,23 @@ class ReplayAdc(AnalogInput):
 
 
 class ReplayClock(VirtualClock):
-    """The virtual clock, plus the recorded offset a stalled clock had (fault ``clock-stall``)."""
+    """The virtual clock, plus the offset the recorded clock had (a stalled clock, fault ``clock-stall``).
+
+    ``peek()`` gives the recording's next tick; when the scheduler waits for that tick's
+    deadline the clock takes the tick's recorded offset, so the firmware's own clock check,
+    the first thing in a tick, sees what it saw in the run.
+    """
 
     def __init__(self, start_ns: int = 0) -> None:
         super().__init__(start_ns)
         self.offset_ns = 0
+        self.peek: Callable[[], Any] | None = None
+
+    def sleep_until_ns(self, deadline_ns: int) -> None:
+        super().sleep_until_ns(deadline_ns)
+        nxt = self.peek() if self.peek is not None else None
+        if nxt is not None and nxt.data.get("t") == deadline_ns:
+            self.offset_ns = int(nxt.data.get("hw", {}).get("clock_offset_ns", self.offset_ns))
 
     def now_ns(self) -> int:
         return super().now_ns() + self.offset_ns

@@ -66,7 +66,7 @@ class CanSniffer:
 
 
 class _TapEnd:
-    """Stands in for ``target`` as its peer's peer: records, then delivers."""
+    """Stands in for ``target`` as its peer's peer: records, then delivers (``target`` is the real end)."""
 
     def __init__(self, target: MemorySerial, sink: bytearray) -> None:
         self.target = target
@@ -83,6 +83,12 @@ class _TapEnd:
     def _deliver(self, data: bytes) -> None:
         self.sink += data
         self.target._deliver(data)
+
+    def __getattr__(self, name: str) -> Any:
+        # anything else (baudrate, name...) is the end's own: the tap is invisible to the devices
+        if name in ("target", "sink"):
+            raise AttributeError(name)
+        return getattr(self.target, name)
 
 
 class CableTap:
