@@ -267,3 +267,57 @@ def test_invalid_mfc_sections_are_refused():
     with pytest.raises(ConfigError, match="max_freq_hz"):
         parse_config({"mfc": {"f1_hz": 20.0}})
     assert load_config(profile="mfc-fish").mfc.omega_deg == -90.0
+
+
+# ---- the plant's own behaviour ---------------------------------------------------------
+def _plant(**cfg):
+    from sim_hal.adc import SimAdc
+    from sim_hal.clock import VirtualClock
+    from sim_hal.mfc_plant import MfcPlant, MfcPlantConfig
+    from sim_hal.pwm import RecordingPwm
+    clock = VirtualClock()
+    pwms = [RecordingPwm(f"amp{i}", clock, period_ns=5_000_000) for i in range(1, 5)]
+    for p in pwms:
+        p.write_pulse_ns(1_500_000)  # +500 V each: no difference, no strain
+        p.enable(True)
+    adcs = [SimAdc("strain1"), SimAdc("strain2")]
+    return MfcPlant(pwms, adcs, MfcPlantConfig(gauge_noise_v=0.0, **cfg), seed=1), pwms, adcs
+
+
+def _settle(plant, ms, t0=0):
+    for k in range(ms):
+        plant.step((t0 + k) * 1_000_000)
+    return t0 + ms
+
+
+def test_plant_strain_follows_the_pair_difference_and_the_gauge_equation():
+    plant, pwms, adcs = _plant()
+    pwms[0].write_pulse_ns(2_000_000)  # amp1 +1500 V
+    pwms[1].write_pulse_ns(1_000_000)  # amp2 -500 V
+    _settle(plant, 100)
+    assert plant.strains[0] == pytest.approx(0.8e-6 * 2000.0, rel=1e-6) and plant.strains[1] == 0.0
+    assert adcs[0].volts == pytest.approx(1.4464 + 0.0016 / 0.0029, rel=1e-6)
+    assert adcs[1].volts == pytest.approx(1.6156)
+    pwms[2].enable(False)  # no command: that amplifier goes to 0 V, pair II bends the other way
+    _settle(plant, 100, 100)
+    assert plant.strains[1] == pytest.approx(0.8e-6 * (0.0 - 500.0), rel=1e-4)
+    assert plant.out_of_limit_steps == 0
+    pwms[3].write_pulse_ns(2_300_000)  # beyond the table: an unknown amplifier output, counted
+    _settle(plant, 3, 200)
+    assert plant.out_of_limit_steps == 3
+
+
+def test_plant_hysteresis_and_creep():
+    plant, pwms, _ = _plant(hysteresis_v=400.0)
+    pwms[0].write_pulse_ns(1_750_000)  # +1000 V against +500 V: a difference of +500 V
+    t = _settle(plant, 100)
+    assert plant.strains[0] == pytest.approx(0.8e-6 * 300.0, rel=1e-3)  # the play takes half its width
+    pwms[0].write_pulse_ns(1_600_000)  # back to a difference of +200 V: inside the play, nothing moves
+    _settle(plant, 100, t)
+    assert plant.strains[0] == pytest.approx(0.8e-6 * 300.0, rel=1e-3)
+    plant, pwms, _ = _plant(creep_fraction=0.2, creep_time_constant_s=0.5)
+    pwms[0].write_pulse_ns(2_000_000)
+    t = _settle(plant, 50)
+    early = plant.strains[0]
+    _settle(plant, 5000, t)
+    assert plant.strains[0] == pytest.approx(1.2 * 0.8e-6 * 1000.0, rel=1e-3) and early < 1.05 * 0.8e-6 * 1000.0
