@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from sim_hal.faults import injections as inj
 from sim_hal.faults.emulators import MotorFault
+from sim_hal.faults.inside import LinkLossFault, OverrunFault
 from sim_hal.faults.kinds import FaultKind, Param
 from sim_hal.faults.spec import FaultSpecError
 
@@ -71,10 +72,14 @@ KINDS: tuple[FaultKind, ...] = (
     # ---- the firmware's own time ----------------------------------------------------------
     FaultKind("task-overrun", "scheduler", "a task in the firmware's table runs US per activation (every EVERY_MS), "
               "far over its 100 us budget",
-              inj.OverrunFault, (Param("us", float, 2000.0, "run time per activation", lo=1.0, hi=1e6, unit="us"),
+              OverrunFault, (Param("us", float, 2000.0, "run time per activation", lo=1.0, hi=1e6, unit="us"),
                                  Param("every_ms", float, 10.0, "activation period", lo=0.1, hi=60000.0, unit="ms"),
                                  Param("task", str, "hog", "the injected task's name")),
               main="us", needs_firmware=True, examples=("task-overrun@2+0.1", "task-overrun@2+0.1:5000")),
+    FaultKind("link-loss", "MAVLink", "nothing from the ground station arrives (its heartbeats stop); with both=1 "
+              "nothing reaches it either",
+              LinkLossFault, (Param("both", int, 0, "1: the link is dead both ways", lo=0, hi=1),),
+              needs_firmware=True, examples=("link-loss@2+5", "link-loss@2:both=1")),
     FaultKind("clock-stall", "scheduler", "the firmware's clock stops (reads return the same time) for D",
               inj.clock_stall, (), examples=("clock-stall@2+0.05",)),
 )

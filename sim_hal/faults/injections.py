@@ -2,10 +2,8 @@
 from __future__ import annotations
 
 import random
-import time
 from typing import Any
 
-from firmware_py.scheduler import TaskSpec
 from sim_hal.faults.canbus import FaultBus
 from sim_hal.faults.kinds import FaultEnv
 from sim_hal.faults.line import (CableTap, CorruptBytes, DropBytes, GarbageBursts, LineEffect, WrongBaud,
@@ -224,53 +222,6 @@ def adc_fail(env: FaultEnv, p: dict[str, Any]) -> FlagFault:
 
 def clock_stall(env: FaultEnv, p: dict[str, Any]) -> FlagFault:
     return FlagFault("clock", env.world.clock, "stalled")
-
-
-# ---- an overrunning task --------------------------------------------------------------
-class OverrunFault:
-    """A task in the firmware's table that, while on, runs ``us`` per activation:
-    far over its budget, every ``every_ms``. It is wall time by nature (the
-    scheduler measures run time on the host), but its activations, and so the
-    detection times, fall on simulated ticks."""
-
-    BUDGET_US = 100.0
-
-    def __init__(self, env: FaultEnv, p: dict[str, Any]) -> None:
-        if env.firmware is None:
-            raise FaultSpecError("task-overrun needs the firmware: call world.faults.attach_firmware(fw) first")
-        self.target = p["task"]
-        self.us, self.every_ms = p["us"], p["every_ms"]
-        self._sched = env.firmware.scheduler
-        if any(t.name == self.target for t in self._sched.tasks):
-            raise FaultSpecError(f"task-overrun: a task named {self.target!r} is already in the table; "
-                                 "pick another task=NAME for the injected one")
-        self.on = False
-        self.activations = 0
-
-    def run(self, now_ns: int) -> None:
-        if not self.on:
-            return
-        self.activations += 1
-        end = time.perf_counter_ns() + int(self.us * 1000)
-        while time.perf_counter_ns() < end:
-            pass
-
-    def apply(self, now_ns: int) -> None:
-        if not any(t.name == self.target for t in self._sched.tasks):
-            tick_ms = 1e3 / self._sched.base_tick_hz
-            period_ms = max(tick_ms, round(self.every_ms / tick_ms) * tick_ms)
-            self._sched.add_task(TaskSpec(self.target, period_ms / 1e3, 0, self.BUDGET_US, self.run,
-                                          phase_ticks=self._sched.tick))
-        self.on = True
-
-    def step(self, now_ns: int) -> None:
-        pass
-
-    def revert(self, now_ns: int) -> None:
-        self.on = False
-
-    def stats(self) -> dict[str, Any]:
-        return {"task": self.target, "activations": self.activations, "run_us": self.us}
 
 
 def seeded(seed: int, index: int, text: str) -> random.Random:

@@ -1,0 +1,115 @@
+"""Faults inside the firmware's process: an overrunning task, a link that goes quiet.
+
+These act on the firmware's own scheduler and link transport (the simulator has
+no hardware for them), so they need ``world.faults.attach_firmware(fw)``.
+"""
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from firmware_py.scheduler import TaskSpec
+from sim_hal.faults.kinds import FaultEnv
+from sim_hal.faults.spec import FaultSpecError
+
+
+class OverrunFault:
+    """A task in the firmware's table that, while on, runs ``us`` per activation:
+    far over its budget, every ``every_ms``. It is wall time by nature (the
+    scheduler measures run time on the host), but its activations, and so the
+    detection times, fall on simulated ticks."""
+
+    BUDGET_US = 100.0
+
+    def __init__(self, env: FaultEnv, p: dict[str, Any]) -> None:
+        if env.firmware is None:
+            raise FaultSpecError("task-overrun needs the firmware: call world.faults.attach_firmware(fw) first")
+        self.target = p["task"]
+        self.us, self.every_ms = p["us"], p["every_ms"]
+        self._sched = env.firmware.scheduler
+        if any(t.name == self.target for t in self._sched.tasks):
+            raise FaultSpecError(f"task-overrun: a task named {self.target!r} is already in the table; "
+                                 "pick another task=NAME for the injected one")
+        self.on = False
+        self.activations = 0
+
+    def run(self, now_ns: int) -> None:
+        if not self.on:
+            return
+        self.activations += 1
+        end = time.perf_counter_ns() + int(self.us * 1000)
+        while time.perf_counter_ns() < end:
+            pass
+
+    def apply(self, now_ns: int) -> None:
+        if not any(t.name == self.target for t in self._sched.tasks):
+            tick_ms = 1e3 / self._sched.base_tick_hz
+            period_ms = max(tick_ms, round(self.every_ms / tick_ms) * tick_ms)
+            self._sched.add_task(TaskSpec(self.target, period_ms / 1e3, 0, self.BUDGET_US, self.run,
+                                          phase_ticks=self._sched.tick))
+        self.on = True
+
+    def step(self, now_ns: int) -> None:
+        pass
+
+    def revert(self, now_ns: int) -> None:
+        self.on = False
+
+    def stats(self) -> dict[str, Any]:
+        return {"task": self.target, "activations": self.activations, "run_us": self.us}
+
+
+
+class _DeafTransport:
+    """Stands in for the link's transport: what arrives is read and thrown away (and, with
+    ``both``, what is sent is dropped): the radio is out of range."""
+
+    def __init__(self, inner: Any, both: bool) -> None:
+        self.inner, self.both = inner, both
+        self.bytes_lost = 0
+
+    def read(self) -> bytes:
+        self.bytes_lost += len(self.inner.read())
+        return b""
+
+    def write(self, frame: bytes) -> bool:
+        if self.both:
+            self.bytes_lost += len(frame)
+            return True
+        return bool(self.inner.write(frame))
+
+    def __getattr__(self, name: str) -> Any:  # description, baud, counters, close
+        return getattr(self.inner, name)
+
+
+class LinkLossFault:
+    """Nothing from the ground station arrives (and with ``both=1`` nothing reaches it)."""
+
+    def __init__(self, env: FaultEnv, p: dict[str, Any]) -> None:
+        fw = env.firmware
+        if fw is None:
+            raise FaultSpecError("link-loss needs the firmware: call world.faults.attach_firmware(fw) first")
+        link = fw.parts.objects.get("mavlink")
+        if link is None or not hasattr(link, "transport"):
+            raise FaultSpecError("link-loss needs a MAVLink link: run with --mavlink URL (or set [mavlink] url)")
+        self.target = "mavlink"
+        self.link = link
+        self.both = bool(p["both"])
+        self._deaf: _DeafTransport | None = None
+        self._lost = 0
+
+    def apply(self, now_ns: int) -> None:
+        self._deaf = _DeafTransport(self.link.transport, self.both)
+        self.link.transport = self._deaf
+
+    def step(self, now_ns: int) -> None:
+        pass
+
+    def revert(self, now_ns: int) -> None:
+        if self._deaf is not None and self.link.transport is self._deaf:
+            self.link.transport = self._deaf.inner
+            self._lost += self._deaf.bytes_lost
+        self._deaf = None
+
+    def stats(self) -> dict[str, Any]:
+        return {"bytes_lost": self._lost + (self._deaf.bytes_lost if self._deaf else 0)}
