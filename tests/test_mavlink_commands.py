@@ -83,7 +83,8 @@ def test_bad_or_unknown_commands(rig: Rig, cmd: int, params: tuple[float, ...], 
     rig.step(50)
     assert _cmd(rig, cmd, *params) == result
     rig.step(20)
-    assert rig.gcs.of("STATUSTEXT")  # the reason, for the operator
+    if result != mav2.MAV_RESULT_UNSUPPORTED:
+        assert rig.gcs.of("STATUSTEXT")  # the reason, for the operator
     assert rig.fw.lifecycle.state is State.ACTIVE and rig.fw.supervisor.stop_request is None
 
 

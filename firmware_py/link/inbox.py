@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import common as mav2
 
-from firmware_py.link.control import ACCEPTED
+from firmware_py.link.control import ACCEPTED, UNSUPPORTED
 from firmware_py.link.signing import SignatureChecker, SigningKey, Verdict
 from firmware_py.link.status import statustext
 
@@ -107,7 +107,7 @@ class Inbox:
         code, text = self.task.commands.handle(m.command, params)
         self.task.out.reply(mav2.MAVLink_command_ack_message(m.command, code, 0, 0, m.get_srcSystem(),
                                                              m.get_srcComponent()))
-        if code != ACCEPTED:
+        if code not in (ACCEPTED, UNSUPPORTED):  # the reason for a refusal; UNSUPPORTED says it all
             self.task.out.reply(statustext(text, mav2.MAV_SEVERITY_WARNING))
 
     def _on_command_long(self, m: Any, now_ns: int) -> None:
