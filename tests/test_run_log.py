@@ -204,3 +204,30 @@ def test_log_option_in_process(tmp_path, capsys):
     assert cli_main(["run", "--duration", "0.05", "--log", str(d), "--json", "--no-progress"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["log"]["dir"] == str(d) and out["log"]["replayable"] is True
+
+
+def test_a_failing_disk_ends_the_recording_not_the_run(tmp_path, monkeypatch):
+    s = open_session(load_config())
+    rec = record_session(s, tmp_path / "full")
+    calls = {"n": 0}
+    real = rec.sink.write
+
+    def write(r):  # the disk fills up at the 50th tick
+        calls["n"] += 1
+        if calls["n"] >= 50:
+            raise OSError(28, "No space left on device")
+        real(r)
+
+    monkeypatch.setattr(rec.sink, "write", write)
+    try:
+        s.firmware.run(0.2)
+        stop = s.firmware.safe_stop("end of test")
+    finally:
+        rec.close()
+        s.close()
+    assert s.firmware.scheduler.tick >= 200 and stop["all_safe"]
+    m = json.loads((tmp_path / "full" / "manifest.json").read_text())
+    assert "No space left on device" in m["recording_failed"] and m["replayable"] is False
+    assert sum(1 for _ in RunLog(tmp_path / "full").ticks()) == 49
+    host = s.firmware.ports.serial("imu_peduncle")
+    assert type(host.peer).__name__ == "MemorySerial"  # the Y-cable was taken out when recording stopped

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -36,11 +37,11 @@ class _GapDrain:
 
     name = "runlog-gap"
 
-    def __init__(self, rec: Recorder) -> None:
-        self.rec = rec
+    def __init__(self, gap: Callable[[int], None]) -> None:
+        self.gap = gap
 
     def step(self, now_ns: int) -> None:
-        self.rec.gap(now_ns)
+        self.gap(now_ns)
 
     def close(self) -> None:
         pass
@@ -135,6 +136,7 @@ class RunRecording:
         self.manifest = self._manifest()
         (root / CONFIG).write_text(dump_config(fw.config), encoding="utf-8")
         write_manifest(root, self.manifest)
+        self.failed: str | None = None
         self._hook()
         self._closed = False
         self._finished = False
@@ -171,18 +173,32 @@ class RunRecording:
             "complete": False,
         }
 
+    def _guard(self, fn: Callable[..., Any]) -> Callable[..., None]:
+        """A hook that can never take the firmware down: the first failure ends the recording, not the run."""
+        def hook(*a: Any) -> None:
+            if self.failed is not None:
+                return
+            try:
+                fn(*a)
+            except Exception as exc:  # noqa: BLE001 - a full disk or a bug here must not stop a safe stop
+                self.failed = f"{type(exc).__name__}: {exc}"
+                log.error("run log %s: recording stopped at tick %s (%s); the run goes on",
+                          self.root, self.fw.scheduler.tick, self.failed)
+                self.rec.close()
+        return hook
+
     def _hook(self) -> None:
         sch = self.fw.scheduler
         world = self.session.world
         if world is not None:
-            world.devices.insert(0, _GapDrain(self.rec))
-            sch.add_before_tick(self.rec.pre)
+            world.devices.insert(0, _GapDrain(self._guard(self.rec.gap)))
+            sch.add_before_tick(self._guard(self.rec.pre))
         else:
             def pre(k: int, now_ns: int) -> None:
                 self.rec.gap(now_ns)
                 self.rec.pre(k, now_ns)
-            sch.add_before_tick(pre)
-        sch.add_after_tick(lambda k, now_ns: self.rec.post(k, now_ns))
+            sch.add_before_tick(self._guard(pre))
+        sch.add_after_tick(self._guard(self.rec.post))
         self.fw.parts.closers.insert(0, self.finish)  # closers run in reverse: this one last
 
     def _unreplayable_faults(self) -> list[str]:
@@ -202,6 +218,9 @@ class RunRecording:
 
     def _outcome(self) -> dict[str, Any]:
         fw = self.fw
+        if self.failed is not None and self.manifest["replayable"]:
+            self.manifest["replayable"] = False
+            self.manifest["not_replayable_because"] = f"the recording stopped early: {self.failed}"
         for key in self._late_ports():
             self.notes[key] = {"recorded": False, "why": "opened by the firmware after the recording started"}
             if self.manifest["replayable"] and key.split(".")[0] in ("can", "serial", "adc"):
@@ -221,10 +240,12 @@ class RunRecording:
             "faults": len(fw.supervisor.faults),
             "can_frames": self.rec.frames_total,
             "wall_s": round(time.perf_counter() - self._w0, 3),
+            "recording_failed": self.failed,
         }
 
     def summary(self) -> dict[str, Any]:
         return {"dir": str(self.root), "ticks": self.rec.ticks, "can_frames": self.rec.frames_total,
+                "failed": self.failed,
                 "replayable": self.manifest["replayable"],
                 "not_recorded": sorted(k for k, v in self.notes.items() if not v["recorded"])}
 
@@ -242,7 +263,8 @@ class RunRecording:
             return
         self._finished = True
         try:
-            self.rec.finish()
+            if self.failed is None:
+                self._guard(self.rec.finish)()
         finally:
             self.rec.close()
             self.manifest.update(self._outcome())

@@ -88,8 +88,9 @@ class FileSink:
                 f.flush()
                 os.fsync(f.fileno())
             except (OSError, ValueError):
-                pass
-        self._can.stop()
+                pass  # a full disk: what could be written was written at each tick
         for f in self._files():
-            if not f.closed:
+            try:
                 f.close()
+            except OSError:
+                pass

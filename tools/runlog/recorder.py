@@ -11,6 +11,7 @@ replay produce the same bytes.
 """
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -23,6 +24,8 @@ from hal.pwm import PwmOutput
 from firmware_py.firmware import Firmware
 from tools.runlog.encode import dumps, encode_value
 from tools.runlog.taps import CableTap, CanSource, copy_message, pwm_state
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(slots=True)
@@ -81,6 +84,7 @@ class Recorder:
         self.last_tick: int | None = None
         self.stop_tick: int | None = None  # the first tick that began in a safe stop
         self.closed = False
+        self._released = False
         self.initial_pwm = {n: list(v) for n, v in self._pwm_last.items()}
 
     # ---- per tick ------------------------------------------------------------------
@@ -203,19 +207,18 @@ class Recorder:
         return rec
 
     def close(self) -> None:
-        if self.closed:
-            return
+        """Stop recording and release the taps, the sniffers and the files (each even if another fails)."""
         self.closed = True
-        for src in self.can_sources:
-            src.close()
-        for tap in self.serial_taps:
-            tap.close()
-        self.sink.close()
+        if self._released:
+            return
+        self._released = True
+        for part in [*self.serial_taps, *self.can_sources, self.sink]:
+            try:
+                part.close()
+            except Exception as exc:  # noqa: BLE001 - release the rest
+                log.warning("run log: closing %s failed: %s", type(part).__name__, exc)
 
     # ---- timing --------------------------------------------------------------------
-    def task_names(self) -> list[str]:
-        return [n for n, _, _ in self._totals()]
-
     def _totals(self) -> list[tuple[str, int, float]]:
         # the scheduler's own per-task statistics (run time measured around each run)
         return [(e.spec.name, e.stats.runs, e.stats.run_us.total) for e in self.fw.scheduler._entries]
