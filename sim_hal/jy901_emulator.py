@@ -247,6 +247,7 @@ class Jy901Emulator:
         if reg == p.REG_SAVE:
             if value == p.SAVE_PARAMS:
                 self.flash = dict(self.regs)
+                log.debug("JY901 emulator %s: settings saved", self.name)
             elif value == p.SAVE_FACTORY_RESET:
                 self.regs = dict(self._factory)
             elif value == p.SAVE_RESTART:
@@ -265,6 +266,7 @@ class Jy901Emulator:
             if value in p.BAUD_CODES:
                 self.regs[reg] = value
                 self._tx_acc = self._rx_acc = 0
+                log.debug("JY901 emulator %s: now at %d baud", self.name, self.baud)
         elif reg == p.REG_RSW:
             self.regs[reg] = value & ((1 << len(p.CONTENT_BITS)) - 1)
         else:
