@@ -1,0 +1,272 @@
+"""End to end across processes: ``caudal run --hal linux`` against ``caudal sim`` over a real
+SocketCAN vcan0, real ptys and the sim's sysfs tree, in real time.
+
+What it shows, for at least 5 s of real time (the firmware runs ``RUN_S``):
+
+* the tail swings as commanded: the commanded swing (amplitude ``AMP_DEG`` in the
+  plane ``DIR_DEG``, at ``FREQ_HZ``) is compared with the swing the *peduncle IMU*
+  reports over the pty (the bytes the sim put on the line, timestamped, decoded
+  with the JY901 parser): yaw component xi1 = theta cos(phi) and pitch component
+  xi2 = theta sin(phi), each fitted with a sinusoid over the last ``WINDOW_S`` before
+  the stop. Amplitude within ``AMP_TOL_DEG``, frequency within ``FREQ_TOL_HZ``. The
+  motor carries xi2 (over CAN), the servo xi1 (over sysfs PWM): both paths are tested;
+* zero lost CAN replies (the firmware's count, at its 10 ms reply timeout), and
+  every request the emulated motor took was answered (the sim's count);
+* clean shutdown of both processes on SIGTERM: exit 0, the firmware's safe stop
+  done with every actuator safe, the sim's pty links and sysfs tree gone;
+* motor off on the bus at the end, in an independent capture (candump, or
+  python-can's logger): the last motion command is followed by a motor-off
+  request and its reply, and nothing moves the motor after it.
+
+Needs vcan0: run it with ``.ci/vcan-vm.sh`` where the kernel has no CAN (CI does).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+
+from drivers.jy901.parser import Jy901Parser
+from drivers.jy901.samples import Angles
+from sim_hal.serve.tap import read_tap
+
+CHANNEL = "vcan0"
+RUN_S = 7.0          # firmware real time before SIGTERM (>= 5 s asked)
+WINDOW_S = 4.0       # the fit window ends at the SIGTERM: the tail has swung for >= 3 s before it
+AMP_DEG = 30.0
+DIR_DEG = 45.0       # both actuators: motor (pitch, CAN) and servo (yaw, PWM)
+FREQ_HZ = 1.0
+AMP_TOL_DEG = 3.0    # per component, of A cos/sin(dir) = 21.2 deg: 14 %
+FREQ_TOL_HZ = 0.05
+SIM_TICK_HZ = 250    # the plants are slow (servo 10 ms, joint 1.5 Hz), the IMUs send at 200 Hz, CAN wakes the sim
+MOTOR_ID = 1
+MOTION = {0x51, 0x52, 0x53, 0x54, 0x55, 0x56}
+MOTOR_OFF = 0x50
+
+
+def vcan_up(channel: str = CHANNEL) -> bool:
+    try:
+        bus = can.Bus(interface="socketcan", channel=channel)
+    except (OSError, can.CanError, ImportError):
+        return False
+    bus.shutdown()
+    return True
+
+
+pytestmark = [pytest.mark.vcan, pytest.mark.skipif(not vcan_up(), reason=(
+    f"needs SocketCAN {CHANNEL}: sudo ip link add dev {CHANNEL} type vcan && sudo ip link set up {CHANNEL}, "
+    "or run under .ci/vcan-vm.sh (a User-Mode Linux guest with vcan)"))]
+
+
+def _run_dir(tmp_path: Path) -> Path:
+    """tmpfs when there is one (/dev/shm): in a UML guest /tmp is the host's, through hostfs."""
+    shm = Path("/dev/shm")
+    if shm.is_dir() and os.access(shm, os.W_OK):
+        d = shm / f"caudal-e2e-{os.getpid()}"
+        shutil.rmtree(d, ignore_errors=True)
+        d.mkdir()
+        return d
+    return tmp_path
+
+
+def _firmware_prefix() -> list[str]:
+    """On a machine with one CPU (the UML guest), run the firmware without SCHED_FIFO.
+
+    There the firmware needs more CPU than the guest has, and a SCHED_FIFO task that
+    never sleeps long enough starves the kernel's softirq thread, which is what
+    delivers CAN frames between the two processes: replies then sit in the kernel for
+    tens of ms and the firmware counts them lost (measured: 20-70 lost per run at
+    FIFO 50, none without it). Dropping CAP_SYS_NICE makes ``--realtime`` fall back
+    to normal scheduling (it says so in the run summary); with a spare core nothing
+    changes.
+    """
+    if (os.cpu_count() or 1) > 1 or os.geteuid() != 0 or not shutil.which("setpriv"):
+        return []
+    return ["setpriv", "--bounding-set", "-sys_nice", "--inh-caps", "-sys_nice", "--"]
+
+
+def _capture(path: Path) -> subprocess.Popen[bytes]:
+    if shutil.which("candump"):
+        return subprocess.Popen(["candump", "-L", CHANNEL], stdout=open(path, "wb"), stderr=subprocess.PIPE)
+    return subprocess.Popen([sys.executable, "-m", "can.logger", "-i", "socketcan", "-c", CHANNEL, "-f", str(path)],
+                            stderr=subprocess.PIPE)
+
+
+def _wait_line(proc: subprocess.Popen[str], text: str, timeout_s: float) -> list[str]:
+    seen: list[str] = []
+    end = time.monotonic() + timeout_s
+    assert proc.stdout is not None
+    while time.monotonic() < end:
+        line = proc.stdout.readline()
+        if not line:
+            if proc.poll() is not None:
+                break
+            continue
+        seen.append(line.rstrip())
+        if text in line:
+            return seen
+    raise AssertionError(f"no {text!r} within {timeout_s} s; output so far: {seen}; "
+                         f"stderr: {proc.stderr.read() if proc.poll() is not None and proc.stderr else ''}")
+
+
+def _components(samples: list[tuple[float, Angles]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, xi1, xi2) in s and deg from Z-Y-X Euler angles: R x = (cos t, sin t cos p, sin t sin p)."""
+    t, x1, x2 = [], [], []
+    for ts, a in samples:
+        r, p, y = (math.radians(v) for v in (a.roll_deg, a.pitch_deg, a.yaw_deg))
+        r00 = math.cos(y) * math.cos(p)
+        r10 = math.sin(y) * math.cos(p)
+        r20 = -math.sin(p)
+        theta = math.acos(max(-1.0, min(1.0, r00)))
+        s = math.hypot(r10, r20)
+        c1, c2 = (r10 / s, r20 / s) if s > 1e-12 else (1.0, 0.0)
+        t.append(ts)
+        x1.append(math.degrees(theta) * c1)
+        x2.append(math.degrees(theta) * c2)
+    return np.array(t), np.array(x1), np.array(x2)
+
+
+def _fit(t: np.ndarray, x: np.ndarray) -> tuple[float, float]:
+    """(amplitude, frequency) of the best sinusoid + offset, frequency scanned around FREQ_HZ."""
+    best = (0.0, 0.0)
+    for f in np.arange(0.5 * FREQ_HZ, 1.5 * FREQ_HZ, 0.002):
+        w = 2 * math.pi * f * t
+        a = np.column_stack([np.sin(w), np.cos(w), np.ones_like(t)])
+        coef, *_ = np.linalg.lstsq(a, x, rcond=None)
+        amp = float(math.hypot(coef[0], coef[1]))
+        if amp > best[0]:
+            best = (amp, float(f))
+    return best
+
+
+def _imu_stream(tap: Path) -> list[tuple[float, Angles]]:
+    parser = Jy901Parser()
+    out = []
+    for t_ns, data in read_tap(tap):
+        for s in parser.feed(data):
+            if isinstance(s, Angles):
+                out.append((t_ns / 1e9, s))
+    return out
+
+
+def _sim_config(path: Path) -> Path:
+    path.write_text(f"[cpg]\namp_deg = {AMP_DEG}\ndir_deg = {DIR_DEG}\nfreq_hz = {FREQ_HZ}\n")
+    return path
+
+
+def _stop(proc: subprocess.Popen[str], timeout_s: float) -> tuple[int, str, str]:
+    proc.send_signal(signal.SIGTERM)
+    try:
+        out, err = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        raise AssertionError(f"pid {proc.pid} did not stop within {timeout_s} s of SIGTERM; stderr: {err[-2000:]}")
+    return proc.returncode, out, err
+
+
+def test_firmware_and_sim_processes_over_vcan_and_ptys(tmp_path: Path, caudal: list[str]) -> None:
+    d = _run_dir(tmp_path)
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    cap_path = d / "bus.log"
+    cap = _capture(cap_path)
+    sim = fw = None
+    try:
+        sim = subprocess.Popen([*caudal, "sim", "--config", str(_sim_config(d / "robot.toml")), "--dir", str(d / "sim"),
+                                "--tap", str(d / "tap"), "--realtime", "--tick-hz", str(SIM_TICK_HZ), "--json"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        assert sim.stderr is not None
+        banner = []
+        end = time.monotonic() + 30
+        while time.monotonic() < end:  # the banner goes to stderr with --json
+            line = sim.stderr.readline()
+            if not line and sim.poll() is not None:
+                raise AssertionError(f"caudal sim exited {sim.returncode}: {banner} {sim.stderr.read()}")
+            banner.append(line.rstrip())
+            if "ready" in line:
+                break
+        assert "ready" in banner[-1], banner
+        links = {n: d / "sim" / n for n in ("imu_peduncle", "imu_fluke")}
+        assert all(p.is_symlink() and os.path.exists(p) for p in links.values()), banner
+        config = d / "sim" / "config.toml"
+        fw_log = open(d / "firmware.stderr", "w")  # noqa: SIM115 - a pipe nobody reads could fill and block it
+        fw = subprocess.Popen([*_firmware_prefix(), *caudal, "run", "--hal", "linux", "--config", str(config), "--realtime",
+                               "--duration", "0", "--json", "--no-progress"],
+                              stdout=subprocess.PIPE, stderr=fw_log, text=True, env=env)
+        fw_log.close()
+        t_start = time.monotonic()
+        time.sleep(RUN_S)
+        assert fw.poll() is None, f"the firmware stopped by itself: {fw.communicate()}"
+        t_stop = time.monotonic()
+        fw_rc, fw_out, _ = _stop(fw, 30)
+        fw_err = (d / "firmware.stderr").read_text()
+        fw = None
+        time.sleep(0.3)  # let the last replies reach the capture
+        sim_rc, sim_out, sim_err = _stop(sim, 30)
+        sim = None
+    finally:
+        for p in (fw, sim):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
+        cap.send_signal(signal.SIGINT)
+        cap.wait(10)
+
+    # ---- clean shutdown of both ---------------------------------------------------------
+    assert fw_rc == 0, fw_err[-3000:]
+    summary = json.loads(fw_out)
+    assert summary["stop_signal"] == "SIGTERM"
+    assert summary["stop"]["all_safe"] is True, summary["stop"]
+    assert summary["actuators"]["motor"]["off_confirmed"] is True, summary["actuators"]
+    assert sim_rc == 0, sim_err[-3000:]
+    sim_summary = json.loads(sim_out)
+    assert sim_summary["stop"] == "SIGTERM"
+    assert not any(p.is_symlink() for p in links.values()), "the sim left its pty links behind"
+    assert not (d / "sim" / "sysfs").exists(), "the sim left its sysfs tree behind"
+
+    # ---- zero lost CAN replies (both sides) ------------------------------------------------
+    motor = summary["counters"]["motor"]
+    emulated = sim_summary["device_counters"]["motor"]
+    print(f"firmware ran {t_stop - t_start:.1f} s: motor {motor['sent']} requests, {motor['replies']} replies, "
+          f"{motor['lost_replies']} lost, latency p99 {motor['latency_us_p99']:.0f} us; "
+          f"skipped ticks: firmware {summary['skipped_ticks']}, sim {sim_summary['skipped_ticks']}")
+    assert motor["sent"] > 100 * (t_stop - t_start), motor  # commanded all along (a 2 ms task; slow guests skip ticks)
+    assert motor["lost_replies"] == 0, motor
+    assert motor["late_replies"] == 0, motor
+    assert emulated["requests"] == emulated["replies"] > 0, emulated
+    assert not [f for f in summary["faults"] if f["name"].startswith("motor-")], summary["faults"]
+
+    # ---- the tail swings as commanded (the peduncle IMU's stream over the pty) ----------
+    stream = [(t, a) for t, a in _imu_stream(d / "tap" / "imu_peduncle.bin")
+              if t_stop - WINDOW_S <= t <= t_stop - 0.02]
+    assert len(stream) > 50 * WINDOW_S, f"only {len(stream)} angle samples in the last {WINDOW_S} s"
+    t, xi1, xi2 = _components(stream)
+    want1 = AMP_DEG * math.cos(math.radians(DIR_DEG))
+    want2 = AMP_DEG * math.sin(math.radians(DIR_DEG))
+    (a1, f1), (a2, f2) = _fit(t, xi1), _fit(t, xi2)
+    print(f"IMU: yaw component {a1:.2f} deg at {f1:.3f} Hz (commanded {want1:.2f}), pitch component {a2:.2f} deg "
+          f"at {f2:.3f} Hz (commanded {want2:.2f}); {len(stream)} samples")
+    assert abs(a1 - want1) <= AMP_TOL_DEG, (a1, want1)
+    assert abs(a2 - want2) <= AMP_TOL_DEG, (a2, want2)
+    assert abs(f1 - FREQ_HZ) <= FREQ_TOL_HZ and abs(f2 - FREQ_HZ) <= FREQ_TOL_HZ, (f1, f2)
+    assert summary["counters"]["imu_peduncle"]["config_verified"] is True
+
+    # ---- motor off on the bus at the end (independent capture) -----------------------------
+    frames = [m for m in can.LogReader(str(cap_path)) if not m.is_error_frame and m.arbitration_id & 0xF == MOTOR_ID]
+    cmds = [m.arbitration_id >> 4 for m in frames]
+    assert cmds, f"the capture {cap_path} has no frames of motor {MOTOR_ID}"
+    last_motion = max((i for i, c in enumerate(cmds) if c in MOTION), default=-1)
+    assert last_motion >= 0, "no motion command was ever sent"
+    after = cmds[last_motion + 1:]
+    assert after.count(MOTOR_OFF) >= 2, f"no motor-off request + reply after the last motion command: {after[:20]}"
+    assert not any(c in MOTION for c in after)

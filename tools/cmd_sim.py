@@ -1,0 +1,126 @@
+"""caudal sim: the simulated robot's hardware as its own process, for the firmware on real ports."""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from pathlib import Path
+from types import FrameType
+from typing import Any, TextIO
+
+from firmware_py.config import ConfigError, load_config
+from firmware_py.profiles import PROFILE_NAMES
+from sim_hal.serve import DEFAULT_DIR, ServeOptions, SimServeError, SimServer
+
+HELP = "serve the simulated hardware (CAN, ptys, sysfs) to a firmware in another process"
+DESCRIPTION = f"""\
+Run the simulated robot's hardware as its own real-time process, so that the
+firmware runs unchanged on its Linux HAL against it:
+
+  CAN     the emulated HT-S-6025 on a python-can channel other processes share
+          (SocketCAN vcan0 by default);
+  serial  each emulated device (the two JY901s) on a real pseudo-terminal, with a
+          stable symlink DIR/<port> (e.g. {DEFAULT_DIR}/imu_peduncle);
+  PWM     a fake sysfs tree DIR/sysfs/class/pwm/pwmchip0/pwmN that the firmware's
+          sysfs PWM driver writes and the simulator reads every tick;
+  ADC     DIR/sysfs/bus/iio/devices/iio:device0/in_voltageN_raw, written by the
+          simulator every tick;
+  config  DIR/config.toml (or --write-config FILE): the firmware's configuration
+          with [hal] naming all of the above.
+
+Behind them run the plant models (motor, servo, tail and passive joint, IMUs; or
+the amplifiers, bimorphs and gauges of the MFC fish). SIGINT or SIGTERM stops it;
+it then removes its ptys' symlinks and the sysfs tree and exits 0."""
+EPILOG = f"""\
+examples:
+  caudal sim                                  the dolphin's hardware on vcan0 and ptys in {DEFAULT_DIR}
+  caudal run --hal linux --config {DEFAULT_DIR}/config.toml --realtime    (in another terminal)
+  caudal sim --profile mfc-fish --dir /tmp/fish
+  caudal sim --write-config robot-sim.toml --duration 60 --json > sim.json
+no vcan0 on this kernel?  .ci/vcan-vm.sh bash -c 'caudal sim & caudal run --hal linux ...'"""
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", choices=PROFILE_NAMES, default=None, help="robot (default: the configuration's, 'dolphin')")
+    p.add_argument("--config", metavar="FILE", default=None,
+                   help="TOML configuration of the robot and its [plant] (default: the built-in defaults)")
+    p.add_argument("--dir", metavar="DIR", type=Path, default=DEFAULT_DIR,
+                   help=f"where the pty symlinks, the sysfs tree and config.toml go (default {DEFAULT_DIR})")
+    p.add_argument("--write-config", metavar="FILE", type=Path, default=None,
+                   help="write the firmware's configuration here (default DIR/config.toml)")
+    p.add_argument("--can-interface", default="socketcan", help="python-can interface (default socketcan)")
+    p.add_argument("--can-channel", default="vcan0", help="python-can channel (default vcan0)")
+    p.add_argument("--tick-hz", type=float, default=None, help="simulation rate (default: scheduler.base_tick_hz)")
+    p.add_argument("--duration", metavar="S", type=float, default=0.0, help="stop after S seconds (default 0 = until a signal)")
+    p.add_argument("--realtime", action="store_true", help="ask for SCHED_FIFO and locked memory")
+    p.add_argument("--priority", type=int, default=60, help="SCHED_FIFO priority with --realtime (default 60)")
+    p.add_argument("--tap", metavar="DIR", type=Path, default=None,
+                   help="record every byte each serial device sends, timestamped, into DIR/<port>.bin (sim_hal/serve/tap.py reads it)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object (the summary) on stdout at exit; the banner goes to stderr")
+
+
+def _banner(info: dict[str, Any], out: TextIO) -> None:
+    print(f"caudal sim: {info['profile']} hardware at {info['tick_hz']:g} Hz", file=out)
+    for name, where in info["can"].items():
+        print(f"  can     {name:<14} {where}", file=out)
+    for name, s in info["serial"].items():
+        print(f"  serial  {name:<14} {s['link']} -> {s['pty']}", file=out)
+    for name, where in info["pwm"].items():
+        print(f"  pwm     {name:<14} {where}", file=out)
+    for name, where in info["adc"].items():
+        print(f"  adc     {name:<14} {where}", file=out)
+    print(f"  config  {info['config']}", file=out)
+    print(f"run the firmware against it:\n  caudal run --hal linux --config {info['config']} --realtime", file=out)
+    print("caudal sim: ready (Ctrl-C or SIGTERM stops it)", file=out, flush=True)
+
+
+def _format_summary(s: dict[str, Any]) -> str:
+    lines = [f"caudal sim: stopped after {s['wall_time_s']:.1f} s: {s['ticks']} ticks, {s['skipped_ticks']} skipped, "
+             f"{s['event_steps']} CAN wake-ups, tick lateness p99 {s['tick_late_us_p99']:.0f} us "
+             f"(max {s['tick_late_us_max']:.0f} us)"]
+    for name, c in s["device_counters"].items():
+        lines.append(f"  {name}: " + ", ".join(f"{k} {v}" for k, v in c.items()))
+    for name, c in s["serial_counters"].items():
+        lines.append(f"  {name}: " + ", ".join(f"{k} {v}" for k, v in c.items()))
+    return "\n".join(lines)
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.duration < 0:
+        print(f"caudal sim: --duration must be >= 0, got {args.duration}", file=sys.stderr)
+        return 2
+    try:
+        cfg = load_config(args.config, profile=args.profile)
+        opts = ServeOptions(directory=args.dir, config_path=args.write_config, can_interface=args.can_interface,
+                            can_channel=args.can_channel, tick_hz=args.tick_hz, realtime=args.realtime,
+                            priority=args.priority, tap_dir=args.tap)
+        server = SimServer(cfg, opts)
+    except (ConfigError, ValueError) as exc:
+        print(f"caudal sim: invalid configuration: {exc}", file=sys.stderr)
+        return 2
+    except SimServeError as exc:
+        print(f"caudal sim: {exc}", file=sys.stderr)
+        return 1
+    stop: list[str] = []
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        stop.append(signal.Signals(signum).name)
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        _banner(server.describe(), sys.stderr if args.json else sys.stdout)
+        server.run(lambda: bool(stop), None if args.duration == 0 else args.duration)
+        summary = server.summary()
+    finally:
+        server.close()
+        for s, h in old.items():
+            signal.signal(s, h)
+    summary["stop"] = stop[0] if stop else "end of --duration"
+    if args.json:
+        json.dump(summary, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        print(_format_summary(summary))
+    return 0
