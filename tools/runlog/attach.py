@@ -210,28 +210,35 @@ class RunRecording:
             name = item.spec.name
             if item.state != "pending" and (name in _INSIDE_FAULTS or name.startswith("can-")):
                 out.append(item.spec.text)
+        # with scheduler.overrun_policy = "fault" a budget overrun is a fault: it depends on the host's speed
+        out += sorted({f.name for f in self.fw.supervisor.faults if f.name.startswith("task-overrun:")})
         return out
 
     def _late_ports(self) -> list[str]:
         """Ports the firmware opened after the recording started, which it could not tap."""
         return sorted(f"{k}.{n}" for k, n in self.fw.ports.opened() if f"{k}.{n}" not in self.notes)
 
-    def _outcome(self) -> dict[str, Any]:
-        fw = self.fw
-        if self.failed is not None and self.manifest["replayable"]:
+    def _not_replayable(self, why: str) -> None:
+        if self.manifest["replayable"]:
             self.manifest["replayable"] = False
-            self.manifest["not_replayable_because"] = f"the recording stopped early: {self.failed}"
+            self.manifest["not_replayable_because"] = why
+
+    def _check_replayable(self) -> None:
+        """What the run did that a replay cannot play back (checked at the end, when it is known)."""
+        if self.failed is not None:
+            self._not_replayable(f"the recording stopped early: {self.failed}")
         for key in self._late_ports():
             self.notes[key] = {"recorded": False, "why": "opened by the firmware after the recording started"}
-            if self.manifest["replayable"] and key.split(".")[0] in ("can", "serial", "adc"):
-                self.manifest["replayable"] = False
-                self.manifest["not_replayable_because"] = f"{key} was opened after the recording started"
+            if key.split(".")[0] in ("can", "serial", "adc"):
+                self._not_replayable(f"{key} was opened after the recording started")
         inside = self._unreplayable_faults()
-        if inside and self.manifest["replayable"]:
-            self.manifest["replayable"] = False
-            self.manifest["not_replayable_because"] = (
-                f"faults {', '.join(inside)} act inside the firmware's CAN controller or scheduler, "
-                "which the log does not record")
+        if inside:
+            self._not_replayable(f"faults {', '.join(inside)} act inside the firmware's CAN controller or scheduler "
+                                 "(or come from the host's wall clock), which the log does not record")
+
+    def _outcome(self) -> dict[str, Any]:
+        fw = self.fw
+        self._check_replayable()
         return {
             "complete": True,
             "ticks": self.rec.ticks, "last_tick": self.rec.last_tick,
@@ -244,9 +251,10 @@ class RunRecording:
         }
 
     def summary(self) -> dict[str, Any]:
+        self._check_replayable()
         return {"dir": str(self.root), "ticks": self.rec.ticks, "can_frames": self.rec.frames_total,
-                "failed": self.failed,
-                "replayable": self.manifest["replayable"],
+                "failed": self.failed, "replayable": self.manifest["replayable"],
+                "not_replayable_because": self.manifest["not_replayable_because"],
                 "not_recorded": sorted(k for k, v in self.notes.items() if not v["recorded"])}
 
     def close(self) -> None:
