@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import logging
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import common as mav2
 
@@ -10,15 +10,25 @@ from firmware_py.link.control import ACCEPTED, UNSUPPORTED
 from firmware_py.link.signing import SignatureChecker, SigningKey, Verdict
 from firmware_py.link.status import statustext
 
-if TYPE_CHECKING:
-    from firmware_py.link.task import LinkTask
+
+
+class _Link(Protocol):
+    """What the inbox uses of the link's task (firmware_py.link.task.LinkTask)."""
+
+    cfg: Any
+    transport: Any
+    out: Any
+    params: Any
+    commands: Any
+
+    def gcs_heartbeat(self, system_id: int, now_ns: int) -> None: ...
 
 log = logging.getLogger(__name__)
 MAX_MESSAGES_PER_POLL = 256
 
 
 class Inbox:
-    def __init__(self, task: LinkTask, key: SigningKey | None) -> None:
+    def __init__(self, task: _Link, key: SigningKey | None) -> None:
         self.task = task
         self.parser = mav2.MAVLink(None, 0, 0)
         self.parser.robust_parsing = True  # garbage becomes BAD_DATA, counted, and parsing resynchronises
