@@ -41,6 +41,7 @@ class Lifecycle:
     def __init__(self) -> None:
         self.state = State.UNCONFIGURED
         self.history: list[State] = [self.state]
+        self.activations = 0  # how many times it went active: a safe stop latches until the next one
 
     def _go(self, to: State) -> None:
         if to not in _ALLOWED[self.state]:
@@ -54,6 +55,7 @@ class Lifecycle:
 
     def activate(self) -> None:
         self._go(State.ACTIVE)
+        self.activations += 1
 
     def begin_stop(self) -> None:
         self._go(State.STOPPING)

@@ -50,8 +50,6 @@ def test_disarm_brings_the_actuators_to_safe_and_arm_brings_the_swing_back(rig: 
     assert rig.fw.lifecycle.state is State.ACTIVE and _armed(rig)
 
 
-@pytest.mark.xfail(strict=True, reason="motor_task and servo_task latch _stopping as soon as the lifecycle is not "
-                   "active, so after a disarm they stay safe even when armed again (the amplifier task resumes)")
 def test_after_a_rearm_the_dolphin_swings_again(rig: Rig) -> None:
     rig.step(500)
     assert _cmd(rig, ARM, 0) == mav2.MAV_RESULT_ACCEPTED

@@ -69,7 +69,7 @@ class MotorTask:
         self.topic = topic
         self.driver = HtMotor(ctx.ports.can(port), cfg, clock=ctx.ports.clock)
         self.target_deg: float | None = None
-        self._stopping = False
+        self._stop_epoch: int | None = None  # lifecycle.activations when a safe stop began
         self._next_status_ns: int | None = None
         self._published_ns: int | None = None
         self._reported: set[str] = set()
@@ -77,13 +77,18 @@ class MotorTask:
         self.stale_setpoints = 0
         self.bad_setpoints = 0
 
+    @property
+    def stopping(self) -> bool:
+        """Not active, or a safe stop began since the last activation (a re-arm clears it)."""
+        lc = self.ctx.lifecycle
+        return not lc.active or self._stop_epoch == lc.activations
+
     # ---- the task ------------------------------------------------------------------
     def run(self, now_ns: int) -> None:
         d = self.driver
         try:
             d.poll()
-            if self._stopping or not self.ctx.lifecycle.active:
-                self._stopping = True
+            if self.stopping:
                 if d.mode != "off" or not d.off_confirmed:
                     d.motor_off()  # again every period until acknowledged
                 else:
@@ -151,7 +156,7 @@ class MotorTask:
     # ---- Actuator ----------------------------------------------------------------------
     def begin_safe_stop(self, reason: str) -> None:
         log.info("motor: safe stop (%s): motor off", reason)
-        self._stopping = True
+        self._stop_epoch = self.ctx.lifecycle.activations
         try:
             self.driver.motor_off()
         except MotorError as exc:

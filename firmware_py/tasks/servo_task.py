@@ -49,7 +49,7 @@ class ServoTask:
         self.command_deg = 0.0
         self.estimate_deg = 0.0
         self._started = False
-        self._stopping = False
+        self._stop_epoch: int | None = None  # lifecycle.activations when a safe stop began
         self._last_ns: int | None = None
         self._neutral_since_ns: int | None = None
         self._stale = False
@@ -58,11 +58,17 @@ class ServoTask:
         self.bad_setpoints = 0
         self._pulse_ns = 0
 
+    @property
+    def stopping(self) -> bool:
+        """Not active, or a safe stop began since the last activation (a re-arm clears it)."""
+        lc = self.ctx.lifecycle
+        return not lc.active or self._stop_epoch == lc.activations
+
     # ---- the task --------------------------------------------------------------
     def run(self, now_ns: int) -> None:
         dt_s = 0.0 if self._last_ns is None else max(0, now_ns - self._last_ns) / 1e9
         self._last_ns = now_ns
-        if self._stopping or not self.ctx.lifecycle.active:
+        if self.stopping:
             self._run_stop(now_ns, dt_s)
         else:
             self.command_deg = self._setpoint(now_ns)
@@ -75,7 +81,7 @@ class ServoTask:
         d = pulse.angle_deg_applied - self.estimate_deg
         self.estimate_deg = (pulse.angle_deg_applied if abs(d) <= step or not self._started
                              else self.estimate_deg + math.copysign(step, d))
-        if self._stopping and self.cfg.safe_stop == "neutral-disable" and self._settled(now_ns):
+        if self.stopping and self.cfg.safe_stop == "neutral-disable" and self._settled(now_ns):
             self._disable()
         else:
             self._write(pulse.pulse_ns)
@@ -111,7 +117,6 @@ class ServoTask:
         return float(g)  # the encoder clamps it to the travel (and counts)
 
     def _run_stop(self, now_ns: int, dt_s: float) -> None:
-        self._stopping = True
         applied = min(max(self.command_deg, self.cfg.min_angle_deg), self.cfg.max_angle_deg)
         step = self.cfg.stop_rate_deg_per_s * dt_s
         self.command_deg = 0.0 if abs(applied) <= step else applied - math.copysign(step, applied)
@@ -157,7 +162,7 @@ class ServoTask:
     # ---- Actuator ----------------------------------------------------------------
     def begin_safe_stop(self, reason: str) -> None:
         log.info("servo: safe stop (%s): ramping to neutral", reason)
-        self._stopping = True
+        self._stop_epoch = self.ctx.lifecycle.activations
 
     def is_safe(self) -> bool:
         if not self._started:
