@@ -151,6 +151,7 @@ def test_unknown_keys_are_refused_with_the_nearest_known_one(tmp_path):
         try:
             Firmware(cfg, w.ports)
         finally:
+            w.ports.close()
             w.close()
 
 
