@@ -121,8 +121,10 @@ def attack(run: LoadedRun) -> Figure | None:
         return None
     fig, ax = figure(2, "Passive joint: bend θ, fluke β and attack angle α = 90° − |θ − β| (eq. 1)", run)
     a = ax[0]
-    line(a, run, "tail.pose", "theta_deg", "θ peduncle", color=COLORS[0], lw=1.1)
-    line(a, run, "tail.pose", "beta_deg", "β fluke", color=COLORS[2], lw=1.1)
+    if not line(a, run, "tail.pose", "theta_signed_deg", "θ peduncle (signed in the bending plane)", color=COLORS[0], lw=1.1):
+        line(a, run, "tail.pose", "theta_deg", "θ peduncle", color=COLORS[0], lw=1.1)
+    line(a, run, "tail.pose", "beta_deg", "β fluke (signed in the bending plane)", color=COLORS[2], lw=1.1)
+    line(a, run, "tail.pose", "joint_deg", "passive joint β − θ", color=COLORS[3], lw=0.8, ls=":")
     a.set_ylabel("deg")
     mark_events(a, run)
     a = ax[1]
