@@ -80,6 +80,9 @@ def _can_sources(session: Any, notes: dict[str, dict[str, Any]]) -> list[CanSour
             notes[f"can.{n}"] = {"recorded": False, "why": why}
             continue
         how = f"second SocketCAN socket on {cfg.channel}; direction from MSG_DONTROUTE (frames this host sent)"
+        if cfg.channel.startswith("vcan"):
+            how += ("; on a vcan every node is a socket of this host ('caudal sim' too), so the devices' "
+                    "frames are marked T as well: the direction is not known")
         out.append(CanSniffer(n, open_can(f"{n}-log", cfg), "flags", how))
         notes[f"can.{n}"] = {"recorded": True, "how": how}
     return out

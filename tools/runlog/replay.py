@@ -211,10 +211,15 @@ def replay(root: str | Path, on_progress: Any = None) -> ReplayResult:
     log = RunLog(root)
     m = log.manifest
     cfg = parse_config(m["config"])
-    clock = ReplayClock(start_ns=int(m.get("clock_ns_at_start", 0)))
+    sink = CompareSink(log.records())
+    first = sink.peek()
+    # the scheduler's time origin is the clock at its first tick: the first recorded tick's time
+    start_ns = int(m.get("clock_ns_at_start", 0))
+    if first is not None and first.tick is not None:
+        start_ns = int(first.data["t"]) - (first.tick - int(m.get("first_tick", 0))) * int(m["tick_ns"])
+    clock = ReplayClock(start_ns=start_ns)
     ports, made = _ports(log, clock)
     fw = Firmware(cfg, ports, m["profile"])
-    sink = CompareSink(log.records())
     clock.peek = sink.peek
     try:
         for kind, name in ports.opened():
