@@ -1,7 +1,7 @@
 """Every fault that can be injected, by name (``caudal run --list-faults`` prints this)."""
 from __future__ import annotations
 
-from sim_hal.faults import injections as inj
+import sim_hal.faults.injections as inj
 from sim_hal.faults.emulators import MotorFault
 from sim_hal.faults.inside import LinkLossFault, OverrunFault
 from sim_hal.faults.kinds import FaultKind, Param
