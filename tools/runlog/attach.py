@@ -234,6 +234,11 @@ class RunRecording:
             self.notes[key] = {"recorded": False, "why": "opened by the firmware after the recording started"}
             if key.split(".")[0] in ("can", "serial", "adc"):
                 self._not_replayable(f"{key} was opened after the recording started")
+        late = [t.name for t in self.fw.scheduler.tasks if t.name not in {x["name"] for x in self.manifest["tasks"]}]
+        if late:
+            # e.g. the MAVLink link of 'caudal run --mavlink', whose commands come from outside the ports
+            self._not_replayable(f"task {', '.join(late)} joined the table after the recording started "
+                                 "(its inputs are not in the log, a replay builds the profile's table only)")
         inside = self._unreplayable_faults()
         if inside:
             self._not_replayable(f"faults {', '.join(inside)} act inside the firmware's CAN controller or scheduler "

@@ -227,6 +227,10 @@ def replay(root: str | Path, on_progress: Any = None) -> ReplayResult:
                 raise RunLogError(f"the firmware opened {kind} port {name}, which the recording does not have; "
                                   "was the log written by another version of the firmware?")
         fw.start()
+        for bus in made["can"]:
+            # what the firmware sends while it is built and started, before the first tick, the
+            # run's sniffer could not see (it opens on the built firmware's bus): not compared
+            bus.drain("start")
         taps = [CableTap(name, host) for name, (_, host) in sorted(made["serial"].items())]
         rec = Recorder(fw, sink, can_sources=list(made["can"]), serial_taps=taps, pwm=made["pwm"],
                        adc=made["adc"], timing=False)
