@@ -35,6 +35,16 @@ def run(s: Session, seconds: float) -> dict[str, Any]:
     return out
 
 
+def run_with(faults: tuple[str, ...], seconds: float, profile: str = "dolphin",
+             **sections: dict[str, Any]) -> tuple[dict[str, Any], Any]:
+    """A session with ``faults`` run for ``seconds`` to its safe stop, closed: (summary, config)."""
+    s = session(profile, faults, **sections)
+    try:
+        return run(s, seconds), s.firmware.config
+    finally:
+        s.close()
+
+
 def first(summary: dict[str, Any], name: str) -> dict[str, Any]:
     """The first detected fault called ``name``; fails listing what was detected."""
     for f in summary["faults"]:

@@ -8,7 +8,7 @@ import itertools
 import can
 import pytest
 
-from faults_support import all_safe, first, no_fault, run, session
+from faults_support import all_safe, first, no_fault, run_with
 from sim_hal.faults.canbus import CAN_ERR_BUSOFF, CAN_ERR_PROT, CAN_ERR_RESTARTED, FaultBus
 
 MOTOR_PERIOD_S = 0.002
@@ -67,11 +67,7 @@ def test_queue_full_and_error_frames(pair):
 
 
 def test_can_bus_off_is_a_bus_error_at_the_next_send_and_the_motor_is_off_once_the_bus_is_back():
-    s = session(faults=("can-bus-off@1+0.3",))
-    try:
-        out = run(s, 3.0)
-    finally:
-        s.close()
+    out, cfg = run_with(("can-bus-off@1+0.3",), 3.0)
     f = first(out, "motor-bus-error")
     assert 1.0 <= f["detected_at_s"] <= 1.0 + MOTOR_PERIOD_S
     assert f["action"] == "safe-stop" and "Network is down" in f["detail"]
@@ -85,11 +81,7 @@ def test_can_bus_off_is_a_bus_error_at_the_next_send_and_the_motor_is_off_once_t
 
 
 def test_can_bus_off_that_never_ends_times_the_safe_stop_out_and_says_the_motor_is_unconfirmed():
-    s = session(faults=("can-bus-off@0.5",))
-    try:
-        out = run(s, 3.0)
-    finally:
-        s.close()
+    out, cfg = run_with(("can-bus-off@0.5",), 3.0)
     assert first(out, "motor-bus-error")["detected_at_s"] <= 0.5 + MOTOR_PERIOD_S
     t = first(out, "safe-stop-timeout")
     assert "motor" in t["detail"]
@@ -99,11 +91,7 @@ def test_can_bus_off_that_never_ends_times_the_safe_stop_out_and_says_the_motor_
 
 
 def test_can_queue_full_is_a_bus_error_and_clears_when_sends_go_through():
-    s = session(faults=("can-queue-full@1+0.2",))
-    try:
-        out = run(s, 3.0)
-    finally:
-        s.close()
+    out, cfg = run_with(("can-queue-full@1+0.2",), 3.0)
     f = first(out, "motor-bus-error")
     assert 1.0 <= f["detected_at_s"] <= 1.0 + MOTOR_PERIOD_S and f["action"] == "safe-stop"
     assert "No buffer space available" in f["detail"]
@@ -113,11 +101,7 @@ def test_can_queue_full_is_a_bus_error_and_clears_when_sends_go_through():
 
 
 def test_can_error_frames_are_counted_and_reported_without_stopping():
-    s = session(faults=("can-error-frames@1+0.5:100",))
-    try:
-        out = run(s, 3.0)
-    finally:
-        s.close()
+    out, cfg = run_with(("can-error-frames@1+0.5:100",), 3.0)
     f = first(out, "motor-error-frames")
     assert 1.0 <= f["detected_at_s"] <= 1.0 + MOTOR_PERIOD_S and f["action"] == "log"
     assert out["counters"]["motor"]["error_frames"] == 50
@@ -127,13 +111,9 @@ def test_can_error_frames_are_counted_and_reported_without_stopping():
 
 
 def test_a_silent_motor_is_detected_within_silent_after_ms_and_answers_again_after():
-    s = session(faults=("motor-silent@1+0.5",))
-    try:
-        out = run(s, 3.0)
-    finally:
-        s.close()
+    out, cfg = run_with(("motor-silent@1+0.5",), 3.0)
     f = first(out, "motor-silent")
-    limit_s = s.firmware.config.motor.silent_after_ms / 1e3 + 2 * MOTOR_PERIOD_S
+    limit_s = cfg.motor.silent_after_ms / 1e3 + 2 * MOTOR_PERIOD_S
     assert 1.0 < f["detected_at_s"] <= 1.0 + limit_s
     assert f["action"] == "safe-stop"
     assert 1.5 <= f["cleared_at_s"] <= 1.5 + 1.5 * MOTOR_PERIOD_S  # answers again: fault cleared
@@ -142,14 +122,10 @@ def test_a_silent_motor_is_detected_within_silent_after_ms_and_answers_again_aft
 
 
 def test_a_motor_whose_replies_are_late_is_reported_and_keeps_running():
-    s = session(faults=("motor-delay@1+0.5:20",))
-    try:
-        out = run(s, 3.0)
-    finally:
-        s.close()
+    out, cfg = run_with(("motor-delay@1+0.5:20",), 3.0)
     # the replies carry no sequence number: 20 ms late (timeout 10 ms) shows as requests left unanswered
     f = first(out, "motor-lost-replies")
-    timeout_s = s.firmware.config.motor.reply_timeout_ms / 1e3
+    timeout_s = cfg.motor.reply_timeout_ms / 1e3
     assert 1.0 < f["detected_at_s"] <= 1.0 + timeout_s + 2 * MOTOR_PERIOD_S
     assert f["action"] == "log"
     # a second after the last unanswered request (a steady delay then reads as latency ~ the timeout)
@@ -161,13 +137,9 @@ def test_a_motor_whose_replies_are_late_is_reported_and_keeps_running():
 
 
 def test_a_motor_fault_code_stops_safely_and_stays_latched():
-    s = session(faults=("motor-fault-code@1:3",))
-    try:
-        out = run(s, 2.0)
-    finally:
-        s.close()
+    out, cfg = run_with(("motor-fault-code@1:3",), 2.0)
     f = first(out, "motor-fault")
-    status_s = s.firmware.config.motor.status_period_ms / 1e3
+    status_s = cfg.motor.status_period_ms / 1e3
     assert 1.0 < f["detected_at_s"] <= 1.0 + status_s + 2 * MOTOR_PERIOD_S
     assert f["action"] == "safe-stop" and "fault 3" in f["detail"]
     motor = out["actuators"]["motor"]

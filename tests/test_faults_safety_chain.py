@@ -74,25 +74,24 @@ def _motor_off_on_the_wire(can_lines: list[str]) -> bool:
     return any(f"{MOTOR_OFF:03X}#" in ln for ln in can_lines)
 
 
+def signalled_run(s, sig: signal.Signals) -> tuple[dict, dict]:
+    """Run ``s`` under the firmware's signal handlers with ``sig`` raised at tick T, then stop safely."""
+    fw = s.firmware
+    fw.scheduler.add_before_tick(lambda k, t: signal.raise_signal(sig) if k == round(T * 1000) else None)
+    with fw.signals_stop():  # the signal is delivered to this (main) thread: the handler runs at once
+        fw.run(5.0)
+        stop = fw.safe_stop(fw.stop_signal or "?")
+    return stop, fw.summary()
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_at_a_known_tick_stops_every_actuator_and_flushes_the_log(tmp_path, sig):
     s = session(cpg=SWING)
     fw = s.firmware
     rec = RunRecording(s, tmp_path / "log", timing=False)
-    fired = []
-
-    def trigger(tick, now_ns):
-        if tick == round(T * 1000) and not fired:
-            fired.append(tick)
-            signal.raise_signal(sig)  # delivered to this (main) thread: the handler runs at once
-
-    fw.scheduler.add_before_tick(trigger)
     angle = servo_at_stop(fw)
     try:
-        with fw.signals_stop():
-            fw.run(5.0)
-            stop = fw.safe_stop(fw.stop_signal or "?")
-        out = fw.summary()
+        stop, out = signalled_run(s, sig)
     finally:
         rec.close()
         s.close()
@@ -238,13 +237,8 @@ def test_hv_disarm_from_the_ground_station_ramps_every_amplifier_to_zero_and_re_
 
 def test_ctrl_c_on_the_fish_ramps_the_amplifiers_down_within_the_stated_time():
     s = session("mfc-fish", mfc=FISH_SWING)
-    fw = s.firmware
-    fw.scheduler.add_before_tick(lambda k, t: signal.raise_signal(signal.SIGINT) if k == round(T * 1000) else None)
     try:
-        with fw.signals_stop():
-            fw.run(5.0)
-            stop = fw.safe_stop(fw.stop_signal or "?")
-        out = fw.summary()
+        stop, out = signalled_run(s, signal.SIGINT)
     finally:
         s.close()
     assert out["stop_signal"] == "SIGINT" and stop["took_s"] <= STOP_FISH_S
