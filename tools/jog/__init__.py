@@ -1,8 +1,10 @@
 """``caudal jog DEVICE``: one module per device, each with ``HELP``, ``add_arguments`` and ``main``.
 
 A device module adds its own options; :func:`common_arguments` gives the ones
-every device shares. The full jog tool (the motor over CAN, an interactive
-mode, moving real hardware) extends this table with more modules.
+every device shares; :mod:`tools.jog.common` has units, limits and prompts.
+Exit codes: 0 done, 1 the motion failed (timeout, fault, stopped by another
+node), 2 refused (bad input, a limit, not confirmed: nothing moved), 3 the
+hardware cannot be reached (bus, motor, PWM), 130 interrupted (Ctrl-C).
 """
 from __future__ import annotations
 
@@ -14,13 +16,26 @@ from typing import Any
 
 # device -> module
 DEVICES: dict[str, str] = {
+    "motor": "tools.jog.motor",
     "servo": "tools.jog.servo",
     "amp": "tools.jog.amp",
+    "cpg": "tools.jog.cpg",
 }
+
+EXIT_FAILED, EXIT_REFUSED, EXIT_UNREACHABLE, EXIT_INTERRUPTED = 1, 2, 3, 130
 
 
 class JogError(Exception):
-    """A jog request that cannot be carried out; the message says what to change."""
+    """A jog request that cannot be carried out; the message says what to change.
+
+    ``exit_code`` is the tool's exit status; ``state`` the last known state of the
+    device (printed as the JSON object with ``--json``).
+    """
+
+    def __init__(self, message: str, exit_code: int = EXIT_REFUSED, state: dict[str, Any] | None = None) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code
+        self.state = state
 
 
 def common_arguments(p: argparse.ArgumentParser) -> None:
@@ -33,12 +48,6 @@ def finite(name: str, value: float) -> float:
     if not math.isfinite(value):
         raise JogError(f"{name} must be a finite number, got {value}")
     return value
-
-
-def require_dry_run(device: str, args: argparse.Namespace) -> None:
-    if not args.dry_run:
-        raise JogError(f"moving the real {device} is not available in this version of caudal jog; "
-                       "add --dry-run to see what would be sent")
 
 
 def emit(result: dict[str, Any], args: argparse.Namespace, human: str) -> None:

@@ -1,0 +1,70 @@
+"""``caudal jog motor --stop``: the shortest path to a motor that is off.
+
+Open the bus, send motor off (0x50), and confirm it when the motor's reply
+comes; nothing else is set up first (no configuration, no driver, no status
+read), so it works while anything else is broken, and from a second terminal
+while another jog runs (which sees the stop and gives up). A stop that is sent
+but not answered still exits 0: the frame is on the bus; the output says
+that no reply came and what to check. Also the guardian's action.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import can
+
+from drivers.htmotor.codec import HT_CODEC, CodecError
+
+OFF = "motor_off"
+
+
+class StopSendError(Exception):
+    """The motor-off frame could not be put on the bus."""
+
+
+@dataclass(frozen=True, slots=True)
+class StopResult:
+    sent: int  # motor-off frames sent
+    confirmed: bool  # the motor answered one
+    multi_turn_counts: int | None
+    speed_motor_rpm: float | None  # motor shaft
+    reply_ms: float | None  # from the last send to the reply
+
+
+def send_motor_off(bus: can.BusABC, motor_id: int, *, tries: int = 3, reply_timeout_s: float = 0.05) -> StopResult:
+    """Send motor off until the motor answers (at most ``tries`` frames, ``reply_timeout_s`` apart)."""
+    frame = HT_CODEC.encode_request(OFF, motor_id)
+    msg = can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False)
+    try:
+        while bus.recv(timeout=0) is not None:  # what was waiting is older than this stop
+            pass
+    except (can.CanError, OSError, ValueError):
+        pass
+    sent = 0
+    for _ in range(max(1, tries)):
+        try:
+            bus.send(msg)
+        except (can.CanError, OSError, ValueError) as exc:
+            if sent:
+                break  # one frame is out: report it unconfirmed
+            raise StopSendError(str(exc)) from exc
+        sent += 1
+        t0 = time.monotonic()
+        end = t0 + reply_timeout_s
+        while (left := end - time.monotonic()) > 0:
+            try:
+                reply = bus.recv(timeout=left)
+            except (can.CanError, OSError, ValueError):
+                break
+            if reply is None:
+                break
+            if reply.arbitration_id != frame.arbitration_id or reply.is_error_frame or reply.is_remote_frame:
+                continue
+            try:
+                d = HT_CODEC.decode_reply(reply.arbitration_id, reply.data)
+            except CodecError:
+                continue  # another node's motor-off request (no data), not the motor's reply
+            return StopResult(sent, True, int(d.values["multi_turn_counts"]), float(d.values["speed_rpm"]),
+                              round((time.monotonic() - t0) * 1e3, 3))
+    return StopResult(sent, False, None, None, None)
