@@ -123,3 +123,26 @@ def test_caudal_run_with_faults_reports_injected_and_detected(caudal):
         assert {"name", "detected_at_s", "action"} <= set(f)
     assert s["actuators"]["motor"]["off"] is True
     assert any("overrun_policy" in n for n in s["fault_injection"]["notes"])
+
+
+def _trace_with_faults(seed: int) -> tuple[str, list]:
+    from faults_support import session
+    from firmware_py.trace import TraceHasher
+
+    s = session(faults=("imu-garbage@0.3+0.4", "imu-corrupt@0.2+0.5:0.02", "imu-drop@0.5+0.2:0.1,port=imu_fluke",
+                        "can-error-frames@0.4+0.2", "motor-delay@0.6+0.1:15"), plant={"seed": seed})
+    try:
+        h = TraceHasher(s.firmware.topics)
+        s.firmware.scheduler.add_after_tick(h)
+        s.firmware.run(1.0)
+        faults = [(f.name, f.detected_at_s) for f in s.firmware.supervisor.faults if not f.name.startswith("task-")]
+        return h.hexdigest(), faults
+    finally:
+        s.close()
+
+
+def test_a_run_with_faults_repeats_bit_for_bit_and_the_seed_changes_it():
+    a, b, c = _trace_with_faults(1), _trace_with_faults(1), _trace_with_faults(2)
+    assert a == b
+    assert a[1]  # the faults were detected
+    assert c[0] != a[0]
