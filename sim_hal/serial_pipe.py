@@ -139,9 +139,20 @@ class PtyPair:
 
     The master is raw and non-blocking. ``link`` makes a stable symlink to the
     slave (``/tmp/caudal/imu_peduncle``) so a configuration can name it.
+    Fault hooks: :meth:`unplug` makes the pty and its link go away (a host
+    reading it gets EIO, opening the link fails; what the device writes is
+    lost), :meth:`replug` makes a new one at the same link, as a USB adapter
+    pulled out and plugged back in.
     """
 
     def __init__(self, link: str | None = None) -> None:
+        self.link = link
+        self.unplugged = False
+        self.bytes_lost = 0
+        self._open_pty()
+
+    def _open_pty(self) -> None:
+        link = self.link
         self.master_fd, self.slave_fd = os.openpty()
         tty.setraw(self.master_fd)
         tty.setraw(self.slave_fd)
@@ -150,7 +161,6 @@ class PtyPair:
         termios.tcsetattr(self.slave_fd, termios.TCSANOW, attrs)
         os.set_blocking(self.master_fd, False)
         self.slave_path = os.ttyname(self.slave_fd)
-        self.link = link
         if link is not None:
             os.makedirs(os.path.dirname(link) or ".", exist_ok=True)
             try:
@@ -163,28 +173,58 @@ class PtyPair:
     def path(self) -> str:
         return self.link or self.slave_path
 
-    def write(self, data: bytes) -> int:
-        """Write what the pty takes now (non-blocking); returns the count written."""
-        try:
-            return os.write(self.master_fd, data)
-        except BlockingIOError:
-            return 0
-
-    def read(self, size: int = 4096) -> bytes:
-        try:
-            return os.read(self.master_fd, size)
-        except (BlockingIOError, OSError):
-            return b""
-
-    def close(self) -> None:
+    def unplug(self) -> None:
+        """The pty and its link go away; the device's writes are lost until :meth:`replug`."""
+        if self.unplugged:
+            return
+        self.unplugged = True
         for fd in (self.master_fd, self.slave_fd):
             try:
                 os.close(fd)
             except OSError:
                 pass
+        self.master_fd = self.slave_fd = -1
+        self._unlink()
+
+    def replug(self) -> None:
+        """A new pty at the same link (a host must reopen the link to use it)."""
+        if self.unplugged:
+            self._open_pty()
+            self.unplugged = False
+
+    def _unlink(self) -> None:
         if self.link is not None:
             try:
                 if os.path.islink(self.link):
                     os.unlink(self.link)
             except OSError:
                 pass
+
+    def write(self, data: bytes) -> int:
+        """Write what the pty takes now (non-blocking); returns the count written."""
+        if self.unplugged:
+            self.bytes_lost += len(data)
+            return len(data)  # gone, as into a cable that leads nowhere
+        try:
+            return os.write(self.master_fd, data)
+        except BlockingIOError:
+            return 0
+
+    def read(self, size: int = 4096) -> bytes:
+        if self.unplugged:
+            return b""
+        try:
+            return os.read(self.master_fd, size)
+        except (BlockingIOError, OSError):
+            return b""
+
+    def close(self) -> None:
+        if not self.unplugged:  # unplugged: the descriptors are closed already (their numbers may be reused)
+            for fd in (self.master_fd, self.slave_fd):
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+            self.master_fd = self.slave_fd = -1
+            self.unplugged = True
+        self._unlink()
