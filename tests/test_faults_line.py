@@ -116,3 +116,41 @@ def test_cable_ends_look_through_a_recorders_y_cable():
     assert cable_ends(host, "imu") == (host, dev)
     with pytest.raises(TypeError, match="not an in-memory cable"):
         cable_ends(object(), "imu")
+
+
+def test_a_real_pty_unplugged_fails_the_reader_and_replugged_works_once_reopened(tmp_path):
+    from sim_hal.serial_pipe import PtyPair
+
+    link = str(tmp_path / "imu_peduncle")
+    pty = PtyPair(link)
+    host = serial.Serial(link, 115200, timeout=0)
+    try:
+        pty.write(b"before")
+        assert _read_some(host, 6) == b"before"
+        pty.unplug()
+        with pytest.raises(serial.SerialException):  # EIO: the other side is gone
+            _read_some(host, 1)
+        with pytest.raises(serial.SerialException):  # and so is the device node
+            serial.Serial(link, 115200, timeout=0)
+        assert pty.write(b"lost") == 4 and pty.bytes_lost == 4
+        pty.replug()
+        host.close()
+        host.open()
+        pty.write(b"after")
+        assert _read_some(host, 5) == b"after"
+    finally:
+        host.close()
+        pty.close()
+    assert not (tmp_path / "imu_peduncle").exists()
+
+
+def _read_some(port, n: int, timeout_s: float = 2.0) -> bytes:
+    import time
+
+    out = b""
+    end = time.monotonic() + timeout_s
+    while len(out) < n and time.monotonic() < end:
+        out += port.read(n - len(out))
+        if len(out) < n:
+            time.sleep(0.005)
+    return out
