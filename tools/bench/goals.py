@@ -1,0 +1,86 @@
+"""The benchmark's goals (issue 11, from SPEC §8): each met or missed, and by how much."""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any, Literal
+
+Sense = Literal["<=", ">="]
+
+
+@dataclass(frozen=True, slots=True)
+class GoalResult:
+    name: str
+    what: str
+    value: float | None
+    limit: float | None
+    sense: Sense
+    unit: str
+    met: bool | None  # None: not measured (see ``note``)
+    margin: float | None  # value - limit, signed
+    factor: float | None  # how many times better (>1) or worse (<1) than the limit
+    note: str
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _fmt(x: float, unit: str) -> str:
+    if unit == "%":
+        return f"{x * 100:.1f} %"
+    if abs(x) >= 1000:
+        return f"{x:,.0f}{(' ' + unit) if unit else ''}"
+    return f"{x:.3g}{(' ' + unit) if unit else ''}"
+
+
+def check(name: str, what: str, value: float | None, limit: float | None, sense: Sense, unit: str = "",
+          why_missing: str = "", extra_ok: bool = True, extra_note: str = "") -> GoalResult:
+    """Compare ``value`` with ``limit``; ``extra_ok`` False fails the goal whatever the value (e.g. lost frames)."""
+    if value is None or limit is None:
+        return GoalResult(name, what, value, limit, sense, unit, None, None, None,
+                          f"not measured: {why_missing or 'no figure'}")
+    ok = (value <= limit) if sense == "<=" else (value >= limit)
+    margin = value - limit
+    if sense == "<=":
+        factor = (limit / value) if value > 0 else None
+    else:
+        factor = (value / limit) if limit > 0 else None
+    if ok and extra_ok:
+        spare = abs(margin)
+        note = f"met: {_fmt(value, unit)} {sense} {_fmt(limit, unit)} ({_fmt(spare, unit)} to spare"
+        note += f", {factor:.2f}x the goal)" if factor is not None else ")"
+    elif not ok:
+        short = abs(margin)
+        word = "over" if sense == "<=" else "short of"
+        note = f"MISSED by {_fmt(short, unit)}: {_fmt(value, unit)} is {word} {_fmt(limit, unit)}"
+        if factor is not None and factor > 0:
+            note += f" (needs {1 / factor:.2f}x {'less' if sense == '<=' else 'more'})"
+    else:
+        note = f"MISSED: {extra_note}"
+    if extra_note and ok and extra_ok:
+        note += f"; {extra_note}"
+    return GoalResult(name, what, round(value, 4), round(limit, 4), sense, unit, ok and extra_ok,
+                      round(margin, 4), None if factor is None else round(factor, 3), note)
+
+
+def evaluate(fig: dict[str, Any]) -> list[GoalResult]:
+    """The goals against the headline figures of a bench result (``fig`` is the flat JSON)."""
+    out = [check("tick_cpu", "tick CPU p50, dolphin task set (firmware only)", fig.get("tick_cpu_us_p50"), 100.0,
+                 "<=", "us", fig.get("tick_cpu_us_p50_reason", ""))]
+    out.append(check("lockstep", "lockstep speed, dolphin at 1 kHz (simulated s per wall s)",
+                     fig.get("lockstep_speedup"), 20.0, ">=", "x", fig.get("lockstep_speedup_reason", "")))
+    cyc = fig.get("cyclictest_late_us_p50")
+    ours = fig.get("loop_late_us_p50")
+    limit = None if cyc is None else 1.5 * cyc + 10.0
+    out.append(check("loop_lateness", "loop start lateness p50 at 1 kHz <= 1.5 x cyclictest's p50 + 10 us",
+                     ours if cyc is not None else None, limit, "<=", "us",
+                     fig.get("lateness_ratio_p50_reason", "") or "the loop was not measured"))
+    out.append(check("parser", "JY901 parser frames/s", fig.get("parser_frames_per_s"), 1_000_000.0, ">=",
+                     "frames/s", fig.get("parser_frames_per_s_reason", "")))
+    lost = fig.get("can_lost")
+    out.append(check("can", "CAN driver + emulator frames/s, zero loss", fig.get("can_frames_per_s"), 8000.0, ">=",
+                     "frames/s", fig.get("can_frames_per_s_reason", ""), extra_ok=lost == 0,
+                     extra_note=f"{lost} frames lost or unanswered" if lost else "zero loss"))
+    out.append(check("telemetry", "telemetry at 9600 baud, fullest second, fraction of the radio's 960 B/s",
+                     fig.get("telemetry_budget_fraction"), 0.8, "<=", "%",
+                     fig.get("telemetry_budget_fraction_reason", "")))
+    return out

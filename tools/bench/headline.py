@@ -1,0 +1,125 @@
+"""The flat headline figures of a bench result (the ``--json`` contract), each null with a reason when missing.
+
+Contract keys (other checks rely on them): ``tick_cpu_us_p50`` (dolphin),
+``lockstep_speedup`` (dolphin, 1 kHz), ``parser_frames_per_s``,
+``can_frames_per_s``, ``can_lost``, ``telemetry_budget_fraction`` (9600 baud)
+and ``lateness_ratio_p50`` (our loop's p50 over cyclictest's at 1 kHz).
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+CONTRACT_KEYS: tuple[str, ...] = ("tick_cpu_us_p50", "lockstep_speedup", "parser_frames_per_s", "can_frames_per_s",
+                                  "can_lost", "telemetry_budget_fraction", "lateness_ratio_p50")
+
+
+def _part(result: dict[str, Any], part: str) -> tuple[dict[str, Any] | None, str]:
+    d = result["details"].get(part)
+    if d is not None:
+        return d, ""
+    if part in result["errors"]:
+        return None, f"the {part} part failed: {result['errors'][part]}"
+    return None, f"the {part} part was not run (caudal bench --only ...)"
+
+
+def _rt(d: dict[str, Any]) -> dict[str, Any]:
+    r = d["rates"].get("1000")
+    out: dict[str, Any] = {}
+    if r is None:
+        return {"lateness_ratio_p50": None, "lateness_ratio_p50_reason": "no 1 kHz figures"}
+    loop = r["loops"]["trivial"]
+    out["loop_late_us_p50"] = loop["p50"]
+    out["loop_late_us_p99"] = loop["p99"]
+    out["loop_skipped_deadlines"] = loop["skipped"]
+    out["loop_dolphin_late_us_p50"] = r["loops"]["dolphin"]["p50"]
+    out["loop_dolphin_skipped_deadlines"] = r["loops"]["dolphin"]["skipped"]
+    c = r.get("cyclictest")
+    if c is None:
+        out.update(cyclictest_late_us_p50=None, lateness_ratio_p50=None, lateness_ratio_p99=None,
+                   lateness_ratio_p50_dolphin=None, lateness_ratio_p50_reason=r.get("cyclictest_reason"))
+        return out
+    out["cyclictest_late_us_p50"] = c["p50"]
+    out["cyclictest_late_us_p99"] = c["p99"]
+    out["cyclictest_missed_deadlines"] = c["missed"]
+    ratios = r["ratios"]
+    out["lateness_ratio_p50"] = ratios["trivial"]["p50"]
+    out["lateness_ratio_p99"] = ratios["trivial"]["p99"]
+    out["lateness_ratio_p50_dolphin"] = ratios["dolphin"]["p50"]
+    if out["lateness_ratio_p50"] is None:
+        out["lateness_ratio_p50_reason"] = "cyclictest's p50 is 0 us (below its 1 us resolution): no ratio"
+    return out
+
+
+def _tickcpu(d: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for profile, suffix in (("dolphin", ""), ("mfc-fish", "_mfc")):
+        t = d[profile]
+        fw, tot = t["firmware_us"], t["total_with_sim_us"]
+        out[f"tick_cpu_us_p50{suffix}"] = fw["hyperperiod_mean"]["p50"]
+        out[f"tick_cpu_us_per_tick_p50{suffix}"] = fw["per_tick"]["p50"]
+        out[f"tick_cpu_us_per_tick_p99{suffix}"] = fw["per_tick"]["p99"]
+        out[f"tick_cpu_us_heaviest_tick_p50{suffix}"] = fw["heaviest_tick_p50"]
+        out[f"tick_cpu_with_sim_us_p50{suffix}"] = tot["hyperperiod_mean"]["p50"]
+    return out
+
+
+def _lockstep(d: dict[str, Any]) -> dict[str, Any]:
+    dol, mfc = d["dolphin"], d["mfc-fish"]
+    return {"lockstep_speedup": dol["speedup"], "lockstep_speedup_cpu": dol["speedup_cpu"],
+            "lockstep_speedup_mfc": mfc["speedup"], "lockstep_speedup_cpu_mfc": mfc["speedup_cpu"]}
+
+
+def _parser(d: dict[str, Any]) -> dict[str, Any]:
+    runs = d.get("runs", {})
+    return {"parser_frames_per_s": d["frames_per_s"], "parser_line_frames_per_s": d.get("line_frames_per_s_921600"),
+            "parser_all_frames_recovered": all(r.get("all_frames_recovered", False) for r in runs.values())}
+
+
+def _can(d: dict[str, Any]) -> dict[str, Any]:
+    tp, cl = d["throughput"], d["closed_loop_1khz"]
+    lost = sum(r["lost_replies"] + r["unanswered"] for r in tp + cl)
+    return {"can_frames_per_s": min(r["frames_per_s"] for r in tp), "can_lost": lost,
+            "can_interfaces": [r["interface"] for r in tp],
+            "can_line_frames_per_s_worst_stuffing": d["physical"]["can_8byte_frames_per_s_worst_stuffing"],
+            "can_line_frames_per_s_no_stuffing": d["physical"]["can_8byte_frames_per_s_no_stuffing"]}
+
+
+def _telemetry(d: dict[str, Any]) -> dict[str, Any]:
+    return {"telemetry_budget_fraction": d["fraction_peak_1s"], "telemetry_mean_fraction": d["fraction_mean"],
+            "telemetry_bytes_per_s_peak": d["tx_bytes_per_s_peak_1s"],
+            "telemetry_bytes_per_s_mean": d["tx_bytes_per_s_mean"], "rss_mib": d["maxrss_mib"]}
+
+
+def _memory(d: dict[str, Any]) -> dict[str, Any]:
+    return {"rss_mib_mfc": d["mfc-fish"]["maxrss_mib"]}
+
+
+_FLAT: dict[str, tuple[Callable[[dict[str, Any]], dict[str, Any]], tuple[str, ...]]] = {
+    "rtloop": (_rt, ("lateness_ratio_p50", "loop_late_us_p50", "cyclictest_late_us_p50")),
+    "tickcpu": (_tickcpu, ("tick_cpu_us_p50", "tick_cpu_us_p50_mfc")),
+    "lockstep": (_lockstep, ("lockstep_speedup", "lockstep_speedup_mfc")),
+    "parser": (_parser, ("parser_frames_per_s",)),
+    "can": (_can, ("can_frames_per_s", "can_lost")),
+    "telemetry": (_telemetry, ("telemetry_budget_fraction", "rss_mib")),
+    "memory": (_memory, ("rss_mib_mfc",)),
+}
+
+
+def headline(result: dict[str, Any]) -> dict[str, Any]:
+    """Flat figures from ``result['details']``; for a missing part, its keys are null with ``<key>_reason``."""
+    out: dict[str, Any] = {}
+    for part, (flatten, keys) in _FLAT.items():
+        d, why = _part(result, part)
+        if d is not None:
+            try:
+                out.update(flatten(d))
+                continue
+            except (KeyError, TypeError, ValueError) as exc:
+                why = f"the {part} part's figures are incomplete ({type(exc).__name__}: {exc})"
+        for k in keys:
+            out[k] = None
+            out[f"{k}_reason"] = why
+    for k in CONTRACT_KEYS:
+        out.setdefault(k, None)
+    return out

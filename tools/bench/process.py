@@ -1,0 +1,102 @@
+"""The firmware as its own process: resident memory, and telemetry bytes on a 9600-baud link.
+
+``caudal run`` runs as a child (lockstep, the simulated robot), for the dolphin
+with its MAVLink link on (``--mavlink udpout:127.0.0.1:PORT --mavlink-baud 9600``:
+UDP stands in for the E62 radio and the budget is the radio's, 960 bytes/s).
+Its peak resident set size is the child's ``ru_maxrss`` from ``wait4``; its
+telemetry is the link's own byte meter (bytes per second of simulated time,
+mean and the fullest one-second window) from the run summary, checked against
+the bytes a socket here actually received.
+"""
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+from pathlib import Path
+from typing import Any
+
+RADIO_BAUD = 9600
+RADIO_BYTES_PER_S = RADIO_BAUD / 10  # 8N1: 10 bits a byte
+_REPO = Path(__file__).resolve().parents[2]
+
+
+class ChildRunError(RuntimeError):
+    """``caudal run`` failed as a child; the message carries its last error line."""
+
+
+def _drain(sock: socket.socket, stop: threading.Event, got: list[int]) -> None:
+    sock.settimeout(0.05)
+    while not stop.is_set():
+        try:
+            got[0] += len(sock.recv(65536))
+        except TimeoutError:
+            continue
+        except OSError:
+            return
+
+
+def run_child(profile: str, duration_s: float, link: bool) -> dict[str, Any]:
+    """Run ``caudal run`` as a child: its summary, ``ru_maxrss`` and the UDP bytes received."""
+    cmd = [sys.executable, "-m", "tools.cli", "run", "--profile", profile, "--duration", f"{duration_s:g}",
+           "--json", "--no-progress"]
+    sock = stop = thread = None
+    got = [0]
+    if link:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind(("127.0.0.1", 0))
+        cmd += ["--mavlink", f"udpout:127.0.0.1:{sock.getsockname()[1]}", "--mavlink-baud", str(RADIO_BAUD)]
+        stop = threading.Event()
+        thread = threading.Thread(target=_drain, args=(sock, stop, got), daemon=True)
+        thread.start()
+    try:
+        with tempfile.TemporaryFile() as err:
+            p = subprocess.Popen(cmd, cwd=_REPO, stdout=subprocess.PIPE, stderr=err)
+            assert p.stdout is not None
+            out = p.stdout.read()
+            p.stdout.close()
+            _, status, usage = os.wait4(p.pid, 0)
+            p.returncode = os.waitstatus_to_exitcode(status)
+            err.seek(0)
+            errors = err.read().decode(errors="replace").strip().splitlines()
+    finally:
+        if stop is not None and thread is not None and sock is not None:
+            stop.set()
+            thread.join(1.0)
+            sock.close()
+    if p.returncode != 0:
+        last = errors[-1] if errors else "no output"
+        raise ChildRunError(f"'{' '.join(cmd[2:])}' exited {p.returncode}: {last}")
+    try:
+        summary = json.loads(out)
+    except json.JSONDecodeError as exc:
+        raise ChildRunError(f"'{' '.join(cmd[2:])}' printed no JSON summary ({exc})") from None
+    return {"summary": summary, "maxrss_kib": usage.ru_maxrss, "udp_rx_bytes": got[0],
+            "cpu_s": round(usage.ru_utime + usage.ru_stime, 3)}
+
+
+def memory(profile: str, duration_s: float, link: bool) -> dict[str, Any]:
+    r = run_child(profile, duration_s, link)
+    return {"profile": profile, "link": link, "duration_s": duration_s,
+            "maxrss_mib": round(r["maxrss_kib"] / 1024, 1), "child_cpu_s": r["cpu_s"]}
+
+
+def telemetry(duration_s: float) -> dict[str, Any]:
+    """The dolphin's link at 9600 baud: bytes per simulated second against the radio's 960 B/s (and the RSS)."""
+    r = run_child("dolphin", duration_s, link=True)
+    m = r["summary"].get("mavlink")
+    if not isinstance(m, dict):
+        raise ChildRunError("the run summary has no 'mavlink' object: the link did not start")
+    mean, peak = float(m["tx_bytes_per_s"]), float(m["tx_peak_bytes_per_s"])
+    link_bps = float(m.get("link_bytes_per_s") or RADIO_BYTES_PER_S)
+    return {"duration_s": duration_s, "baud": RADIO_BAUD, "radio_bytes_per_s": link_bps,
+            "tx_bytes": m["tx_bytes"], "udp_rx_bytes": r["udp_rx_bytes"],
+            "tx_bytes_per_s_mean": mean, "tx_bytes_per_s_peak_1s": peak,
+            "fraction_mean": round(mean / link_bps, 4), "fraction_peak_1s": round(peak / link_bps, 4),
+            "dropped_bytes": m.get("tx_dropped_bytes"), "link_budget_fraction_configured": m.get("budget_fraction"),
+            "rates_hz": (m.get("plan") or {}).get("rates_hz"), "link_state": (m.get("link") or {}).get("state"),
+            "maxrss_mib": round(r["maxrss_kib"] / 1024, 1), "child_cpu_s": r["cpu_s"]}

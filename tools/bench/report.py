@@ -1,0 +1,196 @@
+"""The bench result as rows: printed as text on a terminal, or as the Markdown page docs/benchmarks.md."""
+from __future__ import annotations
+
+from typing import Any
+
+Row = list[str]
+
+
+def _n(x: Any, digits: int = 1) -> str:
+    if x is None:
+        return "—"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, int):
+        return f"{x:,}"
+    if isinstance(x, float):
+        return f"{x:,.0f}" if abs(x) >= 10_000 else f"{x:,.{digits}f}"
+    return str(x)
+
+
+def machine_line(r: dict[str, Any]) -> str:
+    m = r["machine"]
+    commit = m.get("commit_short") or "unknown commit"
+    dirty = " + uncommitted changes" if m.get("dirty") else ""
+    return (f"{m['cpu_model']}, {m['cores']} cores, Linux {m['kernel']}, {m['python_implementation']} {m['python']}; "
+            f"commit {commit}{dirty}; load average {m.get('load_average_1min_start')} -> "
+            f"{m.get('load_average_1min_end')}; {'--quick, ' if r['quick'] else ''}{r['elapsed_s']} s")
+
+
+def goal_rows(r: dict[str, Any]) -> list[Row]:
+    rows = []
+    for g in r["goals"]:
+        state = {True: "met", False: "MISSED", None: "not measured"}[g["met"]]
+        rows.append([g["what"], state, g["note"]])
+    return rows
+
+
+def rt_rows(r: dict[str, Any]) -> list[Row]:
+    d = r["details"].get("rtloop")
+    if d is None:
+        return []
+    rows = []
+    names = {"trivial": "our loop, trivial task", "trivial_nospin": "our loop, trivial task, no spin",
+             "dolphin": "our loop, full dolphin set + sim"}
+    for rate, x in d["rates"].items():
+        c = x.get("cyclictest")
+        if c is not None:
+            rows.append([f"{rate} Hz", "cyclictest (C)", _n(c["p50"]), _n(c["p99"]), _n(c["p99_9"]), _n(c["max"]),
+                         _n(c["missed"]), "1", "—"])
+        else:
+            rows.append([f"{rate} Hz", "cyclictest (C)", "—", "—", "—", "—", "—", "—", x.get("cyclictest_reason", "")])
+        for v, f in x["loops"].items():
+            ratio = (x.get("ratios") or {}).get(v, {})
+            rows.append([f"{rate} Hz", f"{names.get(v, v)} (spin {f['spin_us']} us)", _n(f["p50"]), _n(f["p99"]),
+                         _n(f["p99_9"]), _n(f["max"]), _n(f["skipped"]), _n(ratio.get("p50"), 2),
+                         _n(None if f["cpu_fraction"] is None else f["cpu_fraction"] * 100, 0) + " %"])
+    return rows
+
+
+def tick_rows(r: dict[str, Any]) -> list[Row]:
+    d = r["details"].get("tickcpu")
+    if d is None:
+        return []
+    rows = []
+    for profile in ("dolphin", "mfc-fish"):
+        t = d[profile]
+        for label, key in (("firmware tasks only", "firmware_us"), ("simulator's devices", "sim_us"),
+                           ("whole tick, firmware + simulator", "total_with_sim_us")):
+            s = t[key]
+            pt = s["per_tick"]
+            rows.append([profile, label, _n(s["hyperperiod_mean"]["p50"]), _n(s["heaviest_tick_p50"]), _n(pt["p50"]),
+                         _n(pt["p99"]), _n(pt["p99_9"]), _n(pt["max"])])
+    return rows
+
+
+def task_rows(r: dict[str, Any]) -> list[Row]:
+    d = r["details"].get("tickcpu")
+    if d is None:
+        return []
+    return [[profile, name, _n(t["period_ms"], 0), _n(t["run_us_p50"]), _n(t["run_us_p99"]), _n(t["budget_us"], 0),
+             _n(t["overruns"])] for profile in ("dolphin", "mfc-fish") for name, t in d[profile]["tasks"].items()]
+
+
+def figure_rows(r: dict[str, Any]) -> list[Row]:
+    """What, measured, physical limit or budget."""
+    rows = []
+    ls = r["details"].get("lockstep")
+    if ls is not None:
+        for profile, x in ls.items():
+            rows.append([f"lockstep speed, {profile} at {x['base_tick_hz']:g} Hz",
+                         f"{_n(x['speedup'])}x real time (CPU: {_n(x['speedup_cpu'])}x; {_n(x['wall_us_per_tick'])} us/tick)",
+                         "goal 20x" if profile == "dolphin" else "—"])
+    p = r["details"].get("parser")
+    if p is not None:
+        rows.append(["JY901 parser", f"{_n(p['frames_per_s'])} frames/s (all recovered: {_n(r.get('parser_all_frames_recovered'))})",
+                     f"line: {_n(p.get('line_frames_per_s_921600'))} frames/s at 921,600 baud"])
+    c = r["details"].get("can")
+    if c is not None:
+        ph = c["physical"]
+        for t in c["throughput"]:
+            rows.append([f"CAN driver + emulator, {t['interface']}",
+                         f"{_n(t['frames_per_s'])} frames/s, {t['lost_replies'] + t['unanswered']} lost",
+                         f"line: {_n(ph['can_8byte_frames_per_s_worst_stuffing'])}-{_n(ph['can_8byte_frames_per_s_no_stuffing'])} frames/s at 1 Mbit/s"])
+        for t in c["closed_loop_1khz"]:
+            rows.append([f"CAN 1 kHz closed loop, {t['interface']}",
+                         f"{t['ticks']:,} ticks, {t['lost_replies']} lost, latency p99 {_n(t['latency_us_p99'], 0)} us",
+                         "—"])
+    t = r["details"].get("telemetry")
+    if t is not None:
+        rows.append(["telemetry at 9600 baud (dolphin)",
+                     f"{_n(t['tx_bytes_per_s_peak_1s'], 0)} B/s fullest second ({t['fraction_peak_1s'] * 100:.1f} %), "
+                     f"{_n(t['tx_bytes_per_s_mean'], 0)} B/s mean", f"radio: {_n(t['radio_bytes_per_s'], 0)} B/s; goal 80 %"])
+        rows.append(["resident memory, caudal run (dolphin + link)", f"{_n(t['maxrss_mib'])} MiB", "—"])
+    m = r["details"].get("memory")
+    if m is not None:
+        rows.append(["resident memory, caudal run (mfc-fish)", f"{_n(m['mfc-fish']['maxrss_mib'])} MiB", "—"])
+    return rows
+
+
+RT_HEAD = ["rate", "loop", "p50 us", "p99 us", "p99.9 us", "max us", "skipped", "p50 / C", "CPU"]
+TICK_HEAD = ["profile", "what", "per tick (cycle mean, p50) us", "heaviest tick p50 us", "tick p50 us",
+             "tick p99 us", "tick p99.9 us", "tick max us"]
+TASK_HEAD = ["profile", "task", "period ms", "run p50 us", "run p99 us", "budget us", "overruns"]
+FIG_HEAD = ["figure", "measured", "limit"]
+GOAL_HEAD = ["goal", "state", "by how much"]
+
+
+def _text_table(head: Row, rows: list[Row]) -> str:
+    w = [max(len(x) for x in col) for col in zip(head, *rows)]
+    lines = ["  ".join(h.ljust(n) for h, n in zip(head, w))]
+    lines += ["  ".join(c.ljust(n) for c, n in zip(row, w)) for row in rows]
+    return "\n".join("  " + ln.rstrip() for ln in lines)
+
+
+def _md_table(head: Row, rows: list[Row]) -> str:
+    out = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    out += ["| " + " | ".join(c.replace("|", "\\|") for c in row) + " |" for row in rows]
+    return "\n".join(out)
+
+
+def _sections(r: dict[str, Any]) -> list[tuple[str, Row, list[Row]]]:
+    policy = (r["details"].get("rtloop") or {}).get("policy", "")
+    return [("goals", GOAL_HEAD, goal_rows(r)),
+            (f"real-time loop start lateness ({policy}), side by side with cyclictest", RT_HEAD, rt_rows(r)),
+            ("CPU time per tick (lockstep, thread CPU time; cycle = the task table's hyperperiod)", TICK_HEAD,
+             tick_rows(r)),
+            ("lockstep, parser, CAN, telemetry, memory", FIG_HEAD, figure_rows(r)),
+            ("per task (scheduler's own run-time figures, wall clock)", TASK_HEAD, task_rows(r))]
+
+
+def text(r: dict[str, Any]) -> str:
+    out = [f"caudal bench: {machine_line(r)}"]
+    for title, head, rows in _sections(r):
+        if rows:
+            out += ["", f"{title}:", _text_table(head, rows)]
+    for part, err in r["errors"].items():
+        out.append(f"\n{part}: FAILED: {err}")
+    return "\n".join(out)
+
+
+MD_INTRO = """\
+# Benchmarks
+
+The control loop measured against the physical limits (SPEC §8). This page is
+written by one command, `caudal bench --write-docs` (the same figures as
+`caudal bench --json`); do not edit it by hand. The machine is shared and
+noisy, so the real-time figures are given next to C `cyclictest` run in the
+same benchmark (interleaved rounds), and the lockstep figures as medians;
+per-tick figures are thread CPU time, which does not count the time other
+processes take. `cyclictest` comes from `apt-get install rt-tests`; without it
+the ratios are null with the reason.
+
+How the firmware's own time is told apart from the simulator's: in lockstep the
+simulated robot steps in a before-tick hook; a second hook after it and an
+after-tick hook bracket exactly the firmware's tasks (with the scheduler's
+bookkeeping). "whole tick" is the CPU time from one tick's end to the next,
+simulator included.
+"""
+
+
+def markdown(r: dict[str, Any]) -> str:
+    m = r["machine"]
+    out = [MD_INTRO, "## Measured on", "",
+           _md_table(["", ""], [["CPU", f"{m['cpu_model']} ({m['cores']} cores)"], ["kernel", f"Linux {m['kernel']}"],
+                                ["Python", f"{m['python_implementation']} {m['python']}"],
+                                ["commit", f"`{m.get('commit_short')}` {m.get('subject') or ''}"
+                                           + (" (+ uncommitted changes)" if m.get("dirty") else "")],
+                                ["load average", f"{m.get('load_average_1min_start')} at start, "
+                                                 f"{m.get('load_average_1min_end')} at end"],
+                                ["run", f"{'caudal bench --quick' if r['quick'] else 'caudal bench'}, {r['elapsed_s']} s"]])]
+    for title, head, rows in _sections(r):
+        if rows:
+            out += ["", f"## {title[0].upper()}{title[1:]}", "", _md_table(head, rows)]
+    if r["errors"]:
+        out += ["", "## Parts that failed", ""] + [f"- {p}: {e}" for p, e in r["errors"].items()]
+    return "\n".join(out) + "\n"

@@ -1,0 +1,178 @@
+"""One benchmark run: every part, its headline figures, the goals, the machine."""
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+from tools.bench import cyclic, goals, lockstep, machine, process, rtloop
+from tools.bench.dist import summarize, summarize_histogram
+from tools.bench.live import Live
+
+log = logging.getLogger(__name__)
+
+PARTS: tuple[str, ...] = ("rtloop", "tickcpu", "lockstep", "parser", "can", "telemetry", "memory")
+RATES_HZ: tuple[int, ...] = (1000, 500)
+
+
+@dataclass(frozen=True, slots=True)
+class Plan:
+    """How long each part runs (seconds of its own clock)."""
+
+    quick: bool
+    rt_seconds: dict[int, float]  # per variant and rate, all rounds together
+    rt_rounds: int
+    tick_cpu_s: float
+    lockstep_s: float
+    lockstep_repeats: int
+    telemetry_s: float
+    memory_s: float
+    fifo_priority: int | None = None
+
+
+QUICK = Plan(True, {1000: 2.0, 500: 1.0}, 2, 3.0, 4.0, 3, 10.0, 3.0)
+FULL = Plan(False, {1000: 10.0, 500: 6.0}, 4, 10.0, 15.0, 3, 30.0, 5.0)
+LOOP_VARIANTS = ("trivial", "trivial_nospin", "dolphin")
+
+
+def _loop_figures(run: rtloop.LoopRun) -> dict[str, Any]:
+    return {**summarize(run.late_us), "skipped": run.skipped, "ticks": run.ticks, "spin_us": run.spin_us,
+            "cpu_fraction": round(run.cpu_s / run.wall_s, 3) if run.wall_s > 0 else None}
+
+
+def _ratio(a: float | None, b: float | None) -> float | None:
+    return None if a is None or not b else round(a / b, 3)
+
+
+def run_rtloop(plan: Plan, live: Live) -> dict[str, Any]:
+    """Both rates: cyclictest and our loops in interleaved rounds, so they share the machine's load."""
+    spin = rtloop.load_config(None, profile="dolphin").scheduler.spin_us
+    out: dict[str, Any] = {"policy": "SCHED_FIFO" if plan.fifo_priority else "SCHED_OTHER", "rates": {}}
+    old = rtloop.set_fifo(plan.fifo_priority) if plan.fifo_priority else None
+    try:
+        for rate in RATES_HZ:
+            ticks = max(1, round(plan.rt_seconds[rate] * rate / plan.rt_rounds))
+            seconds = ticks / rate
+            dolphin_cfg = rtloop.config_at("dolphin", rate)
+            loops = {v: rtloop.LoopRun(rate, spin if v != "trivial_nospin" else 0) for v in LOOP_VARIANTS}
+            cyc_runs: list[cyclic.CyclicRun] = []
+            cyc_error: str | None = None
+            for k in range(plan.rt_rounds):
+                tag = f"{rate} Hz round {k + 1}/{plan.rt_rounds}"
+                if cyc_error is None:
+                    live.stage(f"cyclictest {tag}", seconds)
+                    try:
+                        cyc_runs.append(cyclic.run(round(1e6 / rate), ticks, plan.fifo_priority))
+                    except cyclic.CyclictestUnavailable as exc:
+                        cyc_error = str(exc)
+                for v in LOOP_VARIANTS:
+                    p = live.stage(f"loop {v} {tag}", seconds)
+                    if v == "dolphin":
+                        r = rtloop.dolphin(rate, ticks, spin, dolphin_cfg, progress=p)
+                    else:
+                        r = rtloop.trivial(rate, ticks, loops[v].spin_us, progress=p)
+                    loops[v].add(r)
+            res: dict[str, Any] = {"interval_us": round(1e6 / rate), "rounds": plan.rt_rounds,
+                                   "loops": {v: _loop_figures(r) for v, r in loops.items()}}
+            if cyc_runs and cyc_error is None:
+                m = cyclic.merge(cyc_runs)
+                res["cyclictest"] = {**summarize_histogram(m.counts, m.overflows, m.max_us), "missed": cyclic.missed(m),
+                                     "reported_min_us": m.min_us, "reported_avg_us": m.avg_us,
+                                     "reported_max_us": m.max_us}
+                c = res["cyclictest"]
+                res["ratios"] = {v: {q: _ratio(f[q], c[q]) for q in ("p50", "p99", "p99_9", "max")}
+                                 for v, f in res["loops"].items()}
+            else:
+                res["cyclictest"] = None
+                res["cyclictest_reason"] = cyc_error or "cyclictest did not run"
+            out["rates"][str(rate)] = res
+    finally:
+        if old is not None:
+            rtloop.set_fifo(None)
+    return out
+
+
+def run_tickcpu(plan: Plan, live: Live) -> dict[str, Any]:
+    out = {}
+    for profile in ("dolphin", "mfc-fish"):
+        out[profile] = lockstep.tick_cpu(profile, plan.tick_cpu_s, live.stage(f"tick CPU {profile}", plan.tick_cpu_s))
+    out["clock_overhead_us"] = lockstep.clock_overhead_us()
+    return out
+
+
+def run_lockstep(plan: Plan, live: Live) -> dict[str, Any]:
+    out = {}
+    for profile in ("dolphin", "mfc-fish"):
+        p = live.stage(f"lockstep {profile} (median of {plan.lockstep_repeats})", plan.lockstep_s)
+        out[profile] = lockstep.speed(profile, plan.lockstep_s, plan.lockstep_repeats, p)
+    return out
+
+
+def run_parser(plan: Plan, live: Live) -> dict[str, Any]:
+    from tools import bench_parser
+
+    live.stage("JY901 parser")
+    return bench_parser.run(plan.quick)
+
+
+def run_can(plan: Plan, live: Live) -> dict[str, Any]:
+    from tools import bench_can
+
+    live.stage("CAN driver + emulator")
+    return bench_can.run(plan.quick)
+
+
+def run_telemetry(plan: Plan, live: Live) -> dict[str, Any]:
+    live.stage(f"telemetry: caudal run --mavlink, {plan.telemetry_s:g} s")
+    return process.telemetry(plan.telemetry_s)
+
+
+def run_memory(plan: Plan, live: Live) -> dict[str, Any]:
+    live.stage("memory: caudal run --profile mfc-fish")
+    return {"mfc-fish": process.memory("mfc-fish", plan.memory_s, link=False)}
+
+
+RUNNERS: dict[str, Callable[[Plan, Live], dict[str, Any]]] = {
+    "rtloop": run_rtloop, "tickcpu": run_tickcpu, "lockstep": run_lockstep, "parser": run_parser,
+    "can": run_can, "telemetry": run_telemetry, "memory": run_memory,
+}
+#: the stages each part shows in the live line
+_STAGES = {"rtloop": lambda p: len(RATES_HZ) * p.rt_rounds * (1 + len(LOOP_VARIANTS)), "tickcpu": lambda p: 2,
+           "lockstep": lambda p: 2, "parser": lambda p: 1, "can": lambda p: 1, "telemetry": lambda p: 1,
+           "memory": lambda p: 1}
+
+
+def run_suite(plan: Plan, parts: tuple[str, ...] = PARTS, live: Live | None = None) -> dict[str, Any]:
+    """Run ``parts`` of the benchmark; a part that fails gives nulls with its reason, the rest still run."""
+    unknown = [p for p in parts if p not in RUNNERS]
+    if unknown:
+        raise ValueError(f"unknown bench part(s) {', '.join(unknown)}; parts are {', '.join(PARTS)}")
+    live = live or Live(sum(_STAGES[p](plan) for p in parts), enabled=False)
+    result: dict[str, Any] = {"quick": plan.quick, "parts_run": list(parts), "machine": machine.describe(),
+                              "details": {}, "errors": {}}
+    t0 = time.perf_counter()
+    try:
+        for part in parts:
+            try:
+                result["details"][part] = RUNNERS[part](plan, live)
+            except Exception as exc:  # noqa: BLE001 - one failing part must not lose the others' figures
+                log.debug("bench part %s failed", part, exc_info=True)
+                result["errors"][part] = f"{type(exc).__name__}: {exc}"
+    finally:
+        live.close()
+    result["elapsed_s"] = round(time.perf_counter() - t0, 1)
+    result["machine"]["load_average_1min_end"] = machine.load_average()
+    from tools.bench.headline import headline
+
+    result.update(headline(result))
+    result["goals"] = [g.as_dict() for g in goals.evaluate(result)]
+    result["goals_met"] = sum(1 for g in result["goals"] if g["met"] is True)
+    result["goals_missed"] = sum(1 for g in result["goals"] if g["met"] is False)
+    result["goals_not_measured"] = sum(1 for g in result["goals"] if g["met"] is None)
+    return result
+
+
+def with_fifo(plan: Plan, priority: int | None) -> Plan:
+    return replace(plan, fifo_priority=priority)
