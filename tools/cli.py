@@ -25,6 +25,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "strain": ("tools.cmd_strain", "calibrate the MFC fish's strain gauges (eq. 11), make test data, show a spine"),
     "imu": ("tools.cmd_imu", "JY901 IMU: decode a capture or a live port (--json), set a device up"),
     "sim": ("tools.cmd_sim", "serve the simulated hardware to a firmware in another process (vcan0, ptys, sysfs)"),
+    "bench": ("tools.cmd_bench", "benchmark the loop, lockstep speed, parser, CAN, telemetry and memory against their goals"),
+    "doctor": ("tools.cmd_doctor", "check that every configured port exists and answers, and how to fix what does not"),
 }
 
 EPILOG = """\
