@@ -31,11 +31,11 @@ def read_tap(path: str | Path) -> list[tuple[int, bytes]]:
     i = 0
     while i + _HEAD.size <= len(raw):
         t_ns, n = _HEAD.unpack_from(raw, i)
+        if n > 1 << 24:
+            raise TapError(f"{path}: record at byte {i} claims {n} bytes: not a caudal sim tap file")
         j = i + _HEAD.size + n
         if j > len(raw):
             break
-        if n > 1 << 24:
-            raise TapError(f"{path}: record at byte {i} claims {n} bytes: not a caudal sim tap file")
         out.append((t_ns, raw[i + _HEAD.size:j]))
         i = j
     return out

@@ -1,0 +1,137 @@
+"""``caudal sim`` as its own process, seen from outside through its ptys and sysfs tree.
+
+These run on any Linux (CAN on python-can's in-process ``virtual`` interface, which
+another process cannot reach); the SocketCAN side is in test_sim_process_vcan.py.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+import serial
+
+from drivers.jy901.parser import Jy901Parser
+from drivers.jy901.samples import Angles
+from firmware_py.config import load_config
+from hal.linux.iio_adc import IioAdc
+from hal.linux.sysfs_pwm import SysfsPwm
+
+
+def _start(caudal: list[str], *args: str, stream: str = "stdout") -> tuple[subprocess.Popen[str], list[str]]:
+    """Start it and read its banner (stdout; stderr with --json) up to 'ready'."""
+    p = subprocess.Popen([*caudal, "sim", "--can-interface", "virtual", *args],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    src = p.stdout if stream == "stdout" else p.stderr
+    assert src is not None
+    lines: list[str] = []
+    for line in src:
+        lines.append(line.rstrip())
+        if "ready" in line:
+            return p, lines
+    raise AssertionError(f"caudal sim exited {p.wait()} before ready: {lines} {p.stderr.read() if p.stderr else ''}")
+
+
+def _stop(p: subprocess.Popen[str], sig: int = signal.SIGTERM) -> tuple[int, str, str]:
+    p.send_signal(sig)
+    out, err = p.communicate(timeout=30)
+    return p.returncode, out, err
+
+
+def _angles(port: serial.Serial, seconds: float) -> list[Angles]:
+    parser = Jy901Parser()
+    out: list[Angles] = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        out += [s for s in parser.feed(port.read(max(1, port.in_waiting))) if isinstance(s, Angles)]
+    assert parser.checksum_errors == 0
+    return out
+
+
+def test_dolphin_sim_serves_imus_on_ptys_and_the_servo_on_sysfs(tmp_path: Path, caudal: list[str]) -> None:
+    d = tmp_path / "sim"
+    p, banner = _start(caudal, "--dir", str(d), "--json", stream="stderr")
+    try:
+        cfg = load_config(d / "config.toml")  # the firmware's configuration: loads as is
+        ped = cfg.hal.serial["imu_peduncle"]
+        assert ped.port == str(d / "imu_peduncle") and os.path.islink(ped.port)
+        assert os.readlink(ped.port).startswith("/dev/pts/")
+        assert cfg.hal.can["motor"].interface == "virtual"
+        assert "plant" not in (d / "config.toml").read_text()  # the plant's truth stays in the sim
+        # the firmware's own sysfs PWM driver against the sim's tree: 1800 us -> servo at +27 deg
+        pwm = SysfsPwm("servo", cfg.hal.pwm["servo"])
+        pwm.set_period_ns(20_000_000)
+        pwm.write_pulse_ns(1_800_000)
+        pwm.enable(True)
+        with serial.Serial(ped.port, baudrate=ped.baud, timeout=0) as port:
+            time.sleep(0.5)  # the servo moves 27 deg in ~40 ms; the IMU sends at 10 Hz out of the box
+            port.reset_input_buffer()
+            samples = _angles(port, 1.5)
+    finally:
+        rc, out, _ = _stop(p)
+    assert rc == 0
+    assert any("imu_peduncle" in line and "/dev/pts/" in line for line in banner), banner  # --json: on stderr
+    assert samples, "no angle frame from the peduncle IMU over its pty"
+    # gamma1 = 300 us x 0.09 deg/us = 27 deg -> theta = r gamma1 cos(eps) / b (eq. 7), in the yaw plane
+    want = 40.0 * 27.0 * math.cos(0.1232) / 46.3431
+    yaw = samples[-1].yaw_deg
+    print(f"yaw {yaw:.2f} deg, expected {want:.2f}")
+    assert abs(abs(yaw) - want) < 1.5, (yaw, want)
+    summary = json.loads(out)
+    assert summary["stop"] == "SIGTERM"
+    assert summary["sysfs_counters"]["pwm:servo"]["changes"] >= 2
+    assert summary["serial_counters"]["imu_peduncle"]["to_host_bytes"] > 0
+    assert not os.path.lexists(d / "imu_peduncle") and not (d / "sysfs").exists()
+
+
+def test_mfc_fish_sim_serves_adc_files_and_amplifier_channels(tmp_path: Path, caudal: list[str]) -> None:
+    d = tmp_path / "fish"
+    written = tmp_path / "fw.toml"
+    p, banner = _start(caudal, "--profile", "mfc-fish", "--dir", str(d), "--write-config", str(written))
+    try:
+        assert any("adc     strain1" in line for line in banner), banner
+        cfg = load_config(written)
+        assert sorted(cfg.hal.pwm) == ["amp1", "amp2", "amp3", "amp4"]
+        volts = IioAdc("strain1", cfg.hal.adc["strain1"]).read_volts()
+        amp = SysfsPwm("amp1", cfg.hal.pwm["amp1"])
+    finally:
+        rc, out, _ = _stop(p, signal.SIGINT)
+    assert rc == 0, out
+    assert abs(volts - 1.4464) < 0.01  # no drive: the gauge reads its offset (SPEC §6)
+    assert amp.period_ns == 5_000_000  # the AMD2012's 5 ms frame
+    assert "caudal sim: stopped after" in out
+    assert not (d / "config.toml").exists() and written.exists()
+
+
+def test_second_sim_on_the_same_directory_is_refused(tmp_path: Path, caudal: list[str]) -> None:
+    d = tmp_path / "sim"
+    p, _ = _start(caudal, "--dir", str(d))
+    try:
+        r = subprocess.run([*caudal, "sim", "--can-interface", "virtual", "--dir", str(d), "--duration", "1"],
+                           capture_output=True, text=True, timeout=60)
+    finally:
+        rc, _, _ = _stop(p)
+    assert r.returncode == 1 and "another caudal sim is serving" in r.stderr and "--dir" in r.stderr
+    assert rc == 0
+
+
+def test_duration_ends_the_sim_with_status_0(tmp_path: Path, caudal: list[str]) -> None:
+    r = subprocess.run([*caudal, "sim", "--can-interface", "virtual", "--dir", str(tmp_path / "s"), "--duration", "0.5",
+                        "--json", "--tick-hz", "200"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    assert s["stop"] == "end of --duration" and s["tick_hz"] == 200.0
+    assert 50 <= s["ticks"] + s["skipped_ticks"] <= 150
+
+
+@pytest.mark.skipif(os.path.exists("/sys/class/net/vcan0"), reason="this machine has vcan0")
+def test_sim_without_its_can_channel_says_how_to_get_it(tmp_path: Path, caudal: list[str]) -> None:
+    r = subprocess.run([*caudal, "sim", "--dir", str(tmp_path / "s")], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1
+    assert "ip link add dev vcan0 type vcan" in r.stderr and ".ci/vcan-vm.sh" in r.stderr
+    assert not (tmp_path / "s" / "config.toml").exists()
