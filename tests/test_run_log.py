@@ -231,3 +231,44 @@ def test_a_failing_disk_ends_the_recording_not_the_run(tmp_path, monkeypatch):
     assert sum(1 for _ in RunLog(tmp_path / "full").ticks()) == 49
     host = s.firmware.ports.serial("imu_peduncle")
     assert type(host.peer).__name__ == "MemorySerial"  # the Y-cable was taken out when recording stopped
+
+
+def test_topic_values_encode_exactly_and_stably():
+    import dataclasses
+    import enum
+    import math
+
+    import numpy as np
+
+    from tools.runlog.encode import first_difference, flatten
+
+    class Mode(enum.Enum):
+        OFF = "off"
+
+    @dataclasses.dataclass(frozen=True, slots=True)
+    class Inner:
+        x_mm: float
+        pts: tuple
+
+    @dataclasses.dataclass(frozen=True, slots=True)
+    class Value:
+        a_deg: float
+        nan: float
+        neg0: float
+        mode: Mode
+        inner: Inner
+        n: np.float64
+        none: None
+
+    v = Value(0.1 + 0.2, math.nan, -0.0, Mode.OFF, Inner(1e-300, ((1.0, 2.0),)), np.float64(1 / 3), None)
+    enc = encode_value(v)
+    assert enc == {"a_deg": 0.30000000000000004, "nan": enc["nan"], "neg0": -0.0, "mode": "off",
+                   "inner": {"x_mm": 1e-300, "pts": [[1.0, 2.0]]}, "n": 1 / 3, "none": None}
+    back = json.loads(dumps(enc))
+    assert first_difference(enc, back) is None  # NaN and -0.0 survive, every float to the bit
+    assert math.copysign(1.0, back["neg0"]) == -1.0 and back["a_deg"] == 0.1 + 0.2
+    assert dumps(enc) == dumps(encode_value(v))
+    assert first_difference(back, {**back, "neg0": 0.0}) == ("neg0", -0.0, 0.0)
+    flat = flatten(back)
+    assert flat["inner.pts.0.1"] == 2.0 and "mode" not in flat
+    assert encode_value(object())["__repr__"].startswith("<object")

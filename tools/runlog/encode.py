@@ -26,16 +26,26 @@ def _field_names(cls: type) -> tuple[str, ...]:
     return names
 
 
+_PLAIN = (float, int, bool, str, type(None))  # exact types: JSON as they are (an IntEnum is not one)
+
+
 def encode_value(v: Any) -> Any:
     """A JSON-ready form of ``v`` (dataclass -> dict of its fields, tuple -> list...)."""
-    if v is None or isinstance(v, (bool, int, float, str)):
-        if isinstance(v, enum.Enum):
-            return v.value
+    t = type(v)
+    if t in _PLAIN:
         return v
-    if dataclasses.is_dataclass(v) and not isinstance(v, type):
-        return {n: encode_value(getattr(v, n)) for n in _field_names(type(v))}
+    names = _FIELDS.get(t)
+    if names is not None or (dataclasses.is_dataclass(v) and not isinstance(v, type)):
+        out = {}
+        for n in names or _field_names(t):
+            x = getattr(v, n)
+            out[n] = x if type(x) in _PLAIN else encode_value(x)
+        return out
     if isinstance(v, enum.Enum):
         return encode_value(v.value)
+    for base in (bool, int, float, str):  # subclasses (numpy's float64 is a float): as the base type
+        if isinstance(v, base):
+            return base(v)
     if isinstance(v, (tuple, list)):
         return [encode_value(x) for x in v]
     if isinstance(v, dict):
