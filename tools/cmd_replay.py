@@ -67,13 +67,16 @@ def main(args: argparse.Namespace) -> int:
     if args.json:
         out = {"identical": result.identical, "ticks": result.ticks, "recorded_ticks": result.recorded_ticks,
                "can_frames": result.frames, "serial_bytes": result.serial_bytes, "truncated": result.truncated,
+               "run_finished": bool(m.get("complete")),
                "wall_s": round(wall, 3),
                "difference": None if d is None else {"tick": d.tick, "t_s": d.t_s, "what": d.what,
                                                      "recorded": d.recorded, "replayed": d.replayed}}
         json.dump(out, sys.stdout, default=str)
         sys.stdout.write("\n")
     else:
-        cut = " (the log was cut short: replayed up to its last complete tick)" if result.truncated else ""
+        cut = ""
+        if result.truncated or not m.get("complete"):
+            cut = " (the run did not finish - killed or crashed: replayed up to the last tick it recorded)"
         if d is None:
             print(f"replay: identical: {result.ticks} ticks, {result.frames} CAN frames, "
                   f"{result.serial_bytes} serial bytes compared in {wall:.2f} s{cut}")
