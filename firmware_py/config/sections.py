@@ -23,6 +23,7 @@ class SchedulerConfig:
 @dataclass(frozen=True, slots=True)
 class SupervisorConfig:
     safe_stop_timeout_s: float = field(default=2.0, metadata={"min": 0.05, "max": 30.0, "unit": "s", "doc": "longest a safe stop may take before outputs are forced off"})
+    control_stall_ms: float = field(default=200.0, metadata={"min": 5.0, "max": 10000.0, "unit": "ms", "doc": "no fresh actuator set-point (CPG/IK or MFC drive) for this long: safe stop"})
 
 
 @dataclass(frozen=True, slots=True)

@@ -36,7 +36,7 @@ def build(ctx: BuildContext) -> Parts:
     parts.tasks.append(task(ctx, "supervisor", sup.run, period_ms=10, priority=200, budget_us=200))
     cpg_task.install(ctx, parts)  # cpg row + reporter; parts.objects['cpg'].set_command for the link
     ik_task.install(ctx, parts)  # ik row + reporter (clamp counters)
-    sup.watch(Watchdog("ik.setpoint", 200.0, "control-stalled", "safe-stop"))  # hung CPG/IK: stop (docs/faults.md)
+    sup.watch(Watchdog("ik.setpoint", ctx.config.supervisor.control_stall_ms, "control-stalled", "safe-stop"))  # hung CPG/IK: stop (docs/faults.md)
     motor_task.install(ctx, parts)  # motor row + actuators/reporters
     servo_task.install(ctx, parts)  # servo row + actuator/reporter
     imu_task.install(ctx, parts)  # imu_peduncle, imu_fluke rows + reporters
