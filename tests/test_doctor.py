@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import termios
@@ -240,3 +241,50 @@ def test_doctor_vcan_against_a_running_sim_passes(tmp_path: Path, caudal: list[s
     assert not [c for c in out["checks"] if c["status"] == "fail"]
     assert listen.returncode == 0 and "answered" not in listen.stdout
     assert os.path.exists(d / "config.toml")
+
+
+# ---- the deployment files -------------------------------------------------------------------
+DEPLOY = Path(__file__).resolve().parents[1] / "deploy"
+
+
+@pytest.mark.parametrize("name", ["dolphin-rpi.toml", "mfc-fish-rpi.toml"])
+def test_deploy_examples_configure_every_port_their_firmware_opens(name: str) -> None:
+    from firmware_py.config import load_config
+    from tools.cmd_doctor import run_checks
+
+    cfg = load_config(DEPLOY / name)
+    checks = run_checks(cfg, 0.05, listen_only=True)
+    assert not [c for c in checks if c.kind == "config"], [c.line() for c in checks if c.kind == "config"]
+    ports = {(c.kind, c.port) for c in checks}
+    for kind, table in (("can", cfg.hal.can), ("serial", cfg.hal.serial), ("pwm", cfg.hal.pwm), ("adc", cfg.hal.adc)):
+        assert {(kind, n) for n in table} <= ports  # every configured port was looked at
+    if name.startswith("dolphin"):
+        assert cfg.hal.can["motor"].channel == "can0" and cfg.hal.pwm["servo"].sysfs_root == "/sys/class/pwm"
+        assert any(s.port.startswith("/dev/serial/by-id/") for s in cfg.hal.serial.values())
+
+
+def _unit(path: Path) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for line in path.read_text().splitlines():
+        if "=" in line and not line.lstrip().startswith(("#", ";")):
+            k, v = line.split("=", 1)
+            out[k.strip()] = v.strip()
+    return out
+
+
+def test_service_unit_stops_safely_restarts_on_failure_and_asks_for_real_time() -> None:
+    from firmware_py.config import load_config
+
+    u = _unit(DEPLOY / "caudal.service")
+    assert u["KillSignal"] == "SIGTERM" and u["Restart"] == "on-failure"
+    safe_stop_s = load_config(DEPLOY / "dolphin-rpi.toml").supervisor.safe_stop_timeout_s
+    assert float(u["TimeoutStopSec"]) >= 3 * safe_stop_s  # the safe stop ends well before SIGKILL
+    assert u["LimitRTPRIO"] == "95" and u["LimitMEMLOCK"] == "infinity" and u["CPUSchedulingPolicy"] == "fifo"
+    assert int(u["CPUSchedulingPriority"]) <= int(u["LimitRTPRIO"])
+    assert "caudal run --hal linux --config /etc/caudal/robot.toml" in u["ExecStart"]
+    assert "caudal doctor" in u["ExecStartPre"]
+    if shutil.which("systemd-analyze"):
+        r = subprocess.run(["systemd-analyze", "verify", str(DEPLOY / "caudal.service")],
+                           capture_output=True, text=True, timeout=60)
+        problems = [ln for ln in (r.stdout + r.stderr).splitlines() if ln.strip() and "is not executable" not in ln]
+        assert not problems, problems  # only the not-yet-installed /opt/caudal/venv/bin/caudal may be missing
