@@ -27,7 +27,8 @@ SPEED_STEP_RPM = 10.0
 RENDER_S = 0.1
 HELP = ("keys: <- -> or h l jog by the step | up down or k j step x2 /2 | , . speed -/+10 rpm | 0 go to 0 | "
         "space stop (motor off) | c clear faults | o o set origin | q or Ctrl-C quit (motor off) | ? help")
-_ARROWS = {b"\x1b[C": "l", b"\x1b[D": "h", b"\x1b[A": "k", b"\x1b[B": "j"}
+_ARROWS = {b"\x1b[C": "RIGHT", b"\x1b[D": "LEFT", b"\x1b[A": "UP", b"\x1b[B": "DOWN"}
+_ARROW_KEY = {"RIGHT": "l", "LEFT": "h", "UP": "k", "DOWN": "j"}
 
 
 class Screen:
@@ -63,7 +64,7 @@ class Jogger:
 
     def key(self, k: str) -> None:
         try:
-            self._key(k)
+            self._key(_ARROW_KEY.get(k, k))
         except JogError as exc:
             self.screen.event(f"refused: {exc}")
 
@@ -114,6 +115,8 @@ class Jogger:
 
     def after_tick(self) -> None:
         link = self.link
+        while link.events:
+            self.screen.event(link.events.pop(0))
         if self._origin_sent and any(r.command == "set_origin" for r in link.last_replies):
             self._origin_sent = False
             ok = link.state.origin_ok
@@ -136,8 +139,8 @@ class Jogger:
                 f"{doing}  step {self.step_deg:g} deg  {fmt(s.voltage_v, '4.1f')} V")
 
 
-def _keys(buf: bytes) -> tuple[list[str], bytes]:
-    """Keys in ``buf`` (arrows as h/j/k/l) and an incomplete escape sequence left over."""
+def read_keys(buf: bytes) -> tuple[list[str], bytes]:
+    """Keys in ``buf`` (arrows as LEFT, RIGHT, UP, DOWN) and an incomplete escape sequence left over."""
     out: list[str] = []
     i = 0
     while i < len(buf):
@@ -175,7 +178,7 @@ def run(link: MotorLink, args: argparse.Namespace) -> dict[str, Any]:
             link.tick()
             jog.after_tick()
             if select.select([fd], [], [], LOOP_S)[0]:
-                keys, pending = _keys(pending + os.read(fd, 64))
+                keys, pending = read_keys(pending + os.read(fd, 64))
                 for k in keys:
                     jog.key(k)
                 next_render = 0.0

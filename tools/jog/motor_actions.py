@@ -125,7 +125,7 @@ def set_origin(args: argparse.Namespace, motor: HtMotor, spec: BusSpec) -> dict[
     return {**link.snapshot(), "result": "origin set", "previous_angle_deg": here}
 
 
-def _guardian(args: argparse.Namespace, spec: BusSpec, motor_id: int) -> Guardian | None:
+def start_guardian(args: argparse.Namespace, spec: BusSpec, motor_id: int) -> Guardian | None:
     mode = args.guardian
     if mode == "auto":
         mode = "on" if spec.interface == "socketcan" else "off"
@@ -154,7 +154,7 @@ def with_motion(args: argparse.Namespace, motor: HtMotor, spec: BusSpec, action:
         link.check_angle(link.state.angle_deg + args.by)
     elif action == "speed":
         link.check_speed(args.speed)
-    link.guardian = _guardian(args, spec, motor.cfg.motor_id)
+    link.guardian = start_guardian(args, spec, motor.cfg.motor_id)
     with interrupts_stop():
         try:
             if action == "interactive":

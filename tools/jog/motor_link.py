@@ -10,6 +10,7 @@ another terminal: a motor-off reply this tool did not ask for).
 """
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass
@@ -31,6 +32,19 @@ _RUN_STATE = dict(RUN_STATES)
 _BLOCKING = ("motor-fault", "silent", "bus-error")
 
 
+class _OtherNodes(logging.Filter):
+    """The driver warns once about a frame on the motor's id that is not a reply: on a shared bus that is another
+    controller's request (a second jog, ``--stop`` from another terminal). The jog counts them instead
+    (``counters.bad_frames``) and says so in plain words."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "undecodable reply" not in record.getMessage()
+
+
+_DRIVER_LOG = logging.getLogger("drivers.htmotor.driver")
+_FILTER = _OtherNodes()
+
+
 @dataclass(frozen=True, slots=True)
 class Command:
     kind: str  # "position" | "speed"
@@ -48,11 +62,14 @@ class MotorLink:
         self.failure: str | None = None
         self.fatal = False  # the failure ends the tool (the guardian has gone)
         self.last_replies: list[Reply] = []
+        self.events: list[str] = []  # for the interactive screen
         self.note = ""
         self._next_pos = 0.0
         self._next_status = 0.0
         self._own_off_at = -math.inf
         self._silent_since: float | None = None
+        self._others_seen = False
+        _DRIVER_LOG.addFilter(_FILTER)
 
     @property
     def state(self) -> MotorState:
@@ -100,11 +117,15 @@ class MotorLink:
                            "(the limits come from [motor] min/max_angle_deg, narrowed by --min-angle/--max-angle)",
                            EXIT_REFUSED, self.snapshot())
 
-    def go_to(self, angle_deg: float) -> None:
+    def aim(self, angle_deg: float) -> None:
+        """The position command from now on (sent by the next :meth:`tick`)."""
         self.check_angle(angle_deg)
         self._check_can_move()
         self.command = Command("position", angle_deg)
         self.failure = None
+
+    def go_to(self, angle_deg: float) -> None:
+        self.aim(angle_deg)
         self._send()
 
     def move_by(self, delta_deg: float) -> float:
@@ -188,6 +209,11 @@ class MotorLink:
         except MotorBusError as exc:
             self._fail(f"{exc}: {sending_fix(self.spec, exc)}")
         self._watch_faults(now)
+        if not self._others_seen and self.motor.counts["bad_frames"]:
+            self._others_seen = True
+            self.note = (f"frames on motor id {self.cfg.motor_id}'s ids that are not its replies: another controller "
+                         "is on the bus (a second caudal jog?)")
+            self.events.append(self.note)
         if self.guardian is not None:
             try:
                 self.guardian.beat()
@@ -239,7 +265,8 @@ class MotorLink:
             "fault_details": [{"name": f.name, "detail": f.detail, "fix": f.fix} for f in m.faults.values()],
             "limits": {"min_angle_deg": self.cfg.min_angle_deg, "max_angle_deg": self.cfg.max_angle_deg,
                        "max_speed_rpm": self.cfg.max_speed_rpm, "watchdog_ms": self.cfg.watchdog_ms},
-            "counters": {k: v for k, v in m.counters().items() if k in ("sent", "replies", "lost_replies", "clamped", "watchdog_trips")},
+            "counters": {k: v for k, v in m.counters().items()
+                         if k in ("sent", "replies", "lost_replies", "bad_frames", "clamped", "watchdog_trips")},
         }
 
     def close(self, hold: bool = False) -> None:
@@ -256,6 +283,7 @@ class MotorLink:
         if self.guardian is not None:
             self.guardian.release()
             self.guardian = None
+        _DRIVER_LOG.removeFilter(_FILTER)
 
 
     def _settle(self, done: Any, timeout_s: float = 0.1) -> None:

@@ -1,0 +1,119 @@
+"""caudal jog, the pure parts: units, limits that only narrow, key parsing, rate-limited CPG steering."""
+from __future__ import annotations
+
+import argparse
+import math
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from firmware_py.models.cpg import CpgCommand, CpgCommandError, CpgLimits
+from tools.jog.common import (JogLimitError, allow_negative_values, angle_arg, narrow_max, narrow_min, narrow_range,
+                              parse_angle_deg, parse_speed_rpm)
+from tools.jog.cpg_steer import CommandSlew, SteerRates
+from tools.jog.interactive import read_keys
+
+
+@pytest.mark.parametrize("text, deg", [("90deg", 90.0), ("-30deg", -30.0), ("1.2rad", math.degrees(1.2)),
+                                       ("0.25rev", 90.0), ("45", 45.0), (" 10 deg ", 10.0), ("-.5rev", -180.0),
+                                       ("1e1deg", 10.0), ("2turns", 720.0), ("+3°", 3.0)])
+def test_angles_take_units(text, deg):
+    assert parse_angle_deg(text) == pytest.approx(deg)
+
+
+@pytest.mark.parametrize("text", ["90 degrees", "abc", "", "1.2.3deg", "nan", "infdeg", "90rpm", "1e999deg"])
+def test_bad_angles_are_refused_with_an_example(text):
+    with pytest.raises(ValueError, match="90deg|finite"):
+        parse_angle_deg(text)
+
+
+@pytest.mark.parametrize("text, rpm", [("60rpm", 60.0), ("1rps", 60.0), ("360dps", 60.0), ("360deg/s", 60.0),
+                                       (f"{2 * math.pi}rad/s", 60.0), ("-20", -20.0)])
+def test_speeds_take_units(text, rpm):
+    assert parse_speed_rpm(text) == pytest.approx(rpm)
+
+
+def test_a_negative_angle_with_a_unit_is_a_value_not_an_option():
+    p = argparse.ArgumentParser()
+    allow_negative_values(p)
+    p.add_argument("--to", type=angle_arg)
+    p.add_argument("--wait", action="store_true")
+    assert p.parse_args(["--to", "-30deg", "--wait"]).to == -30.0
+    assert p.parse_args(["--to=-0.25rev"]).to == -90.0
+
+
+def test_limits_can_only_be_narrowed():
+    assert narrow_max("--max-speed", None, 300.0, "[motor] max_speed_rpm", "rpm") == 300.0
+    assert narrow_max("--max-speed", 30.0, 300.0, "[motor] max_speed_rpm", "rpm") == 30.0
+    with pytest.raises(JogLimitError, match=r"wider than the configuration allows \(\[motor\] max_speed_rpm = 300 rpm\).*"
+                                            r"only narrow.*--config FILE"):
+        narrow_max("--max-speed", 400.0, 300.0, "[motor] max_speed_rpm", "rpm")
+    assert narrow_min("--min-angle", -10.0, -90.0, "k", "deg") == -10.0
+    with pytest.raises(JogLimitError, match="--min-angle -100 deg is wider"):
+        narrow_min("--min-angle", -100.0, -90.0, "k", "deg")
+    assert narrow_range("--min-angle", "--max-angle", -20.0, 30.0, -90.0, 90.0, "motor", "deg") == (-20.0, 30.0)
+    with pytest.raises(JogLimitError, match="must be below"):
+        narrow_range("--min-angle", "--max-angle", 40.0, 30.0, -90.0, 90.0, "motor", "deg")
+    with pytest.raises(JogLimitError, match="finite"):
+        narrow_max("--max-speed", math.nan, 300.0, "k", "rpm")
+
+
+@given(cfg=st.floats(-1000, 1000), given_=st.floats(-2000, 2000))
+def test_a_narrowed_limit_is_never_wider(cfg, given_):
+    try:
+        assert narrow_max("--x", given_, cfg, "k", "u") <= cfg
+    except JogLimitError:
+        assert given_ > cfg
+    try:
+        assert narrow_min("--x", given_, cfg, "k", "u") >= cfg
+    except JogLimitError:
+        assert given_ < cfg
+
+
+def test_keys_and_arrows_are_parsed_and_a_split_escape_waits():
+    keys, rest = read_keys(b"l\x1b[Ck\x1b[Dq")
+    assert keys == ["l", "RIGHT", "k", "LEFT", "q"] and rest == b""
+    keys, rest = read_keys(b"h\x1b[")
+    assert keys == ["h"] and rest == b"\x1b["
+    keys, rest = read_keys(rest + b"A")
+    assert keys == ["UP"] and rest == b""
+    assert read_keys(b"\x1bx")[0] == ["x"]  # a lone escape is dropped
+
+
+def test_steering_is_rate_limited_and_takes_the_short_way_round():
+    lim = CpgLimits()
+    slew = CommandSlew(CpgCommand(amp_deg=0.0, dir_deg=350.0), CpgCommand(amp_deg=30.0, dir_deg=20.0, freq_hz=2.0),
+                       lim, SteerRates(amp_deg_per_s=10.0, dir_deg_per_s=10.0, freq_hz_per_s=0.5))
+    c = slew.step(1.0)
+    assert c is not None and c.amp_deg == pytest.approx(10.0) and c.dir_deg == pytest.approx(0.0)
+    assert c.freq_hz == pytest.approx(1.5)
+    c = slew.step(1.0)
+    assert c.amp_deg == pytest.approx(20.0) and c.dir_deg == pytest.approx(10.0) and c.freq_hz == pytest.approx(2.0)
+    slew.step(1.0)
+    assert slew.settled and slew.applied.dir_deg == 20.0 and slew.step(1.0) is None
+
+
+@given(steps=st.lists(st.floats(0.001, 0.2), min_size=1, max_size=60),
+       amp=st.floats(0, 80), dir_=st.floats(0, 359.9), lag=st.floats(-179.9, 180), freq=st.floats(0.05, 5))
+def test_no_step_exceeds_its_rate(steps, amp, dir_, lag, freq):
+    r = SteerRates()
+    slew = CommandSlew(CpgCommand(amp_deg=0.0), CpgCommand(freq_hz=freq, amp_deg=amp, dir_deg=dir_, lag_deg=lag),
+                       CpgLimits(), r)
+    prev = slew.applied
+    for dt in steps:
+        c = slew.step(dt) or prev
+        assert abs(c.amp_deg - prev.amp_deg) <= r.amp_deg_per_s * dt + 1e-9
+        assert abs(c.freq_hz - prev.freq_hz) <= r.freq_hz_per_s * dt + 1e-9
+        assert abs((c.dir_deg - prev.dir_deg + 180) % 360 - 180) <= r.dir_deg_per_s * dt + 1e-9
+        assert abs(math.remainder(c.lag_deg - prev.lag_deg, 360)) <= r.lag_deg_per_s * dt + 1e-9
+        prev = c
+
+
+def test_steering_refuses_what_the_cpg_would():
+    slew = CommandSlew(CpgCommand(amp_deg=0.0), CpgCommand(amp_deg=10.0), CpgLimits(amp_max_deg=20.0))
+    with pytest.raises(CpgCommandError, match="amp_deg"):
+        slew.set_target(CpgCommand(amp_deg=30.0))
+    assert slew.clamp(CpgCommand(amp_deg=30.0, freq_hz=9.0)).amp_deg == 20.0
+    with pytest.raises(ValueError, match="rate"):
+        SteerRates(amp_deg_per_s=0.0)

@@ -1,0 +1,227 @@
+"""caudal jog cpg: start and steer the dolphin's swing, on the motor (gamma2) and the servo (gamma1).
+
+The firmware's CPG and IK tasks run in this tool on the wall clock and drive
+the real motor (CAN) and servo (PWM, or --servo dry-run / none). The swing is
+given in CPG space: frequency, amplitude, direction (0 yaw, 90 pitch), lag,
+biases; options not given come from [cpg]. Every change is rate-limited (the
+swing starts from rest and grows at --amp-rate), and the CPG ramps it in
+over [cpg] transition_cycles. Limits: [cpg] (--max-amp-deg, --max-freq-hz
+narrow them), [ik] ranges, and the motor's limits. --for S runs S seconds then
+stops gently (amplitude to 0, then motor off and the servo to neutral); on a
+terminal without --for, keys steer it. Ctrl-C stops at once (motor off).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import select
+import sys
+import termios
+import time
+import tty
+from dataclasses import replace
+from typing import Any
+
+from tools.jog import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_REFUSED, JogError, emit
+from tools.jog.common import allow_negative_values, fmt, interrupts_stop, narrow_max
+from tools.jog.cpg_steer import SteerRates
+from tools.jog.motor_setup import add_bus_arguments, motor_bus, motor_config, resolve
+from tools.jog.pwm_port import add_pwm_arguments
+
+HELP = "start and steer the dolphin's swing (frequency, amplitude, direction, lag) on the motor and servo"
+LOOP_S = 0.005
+_RATES = SteerRates()
+KEYS = ("keys: f F freq -/+0.1 Hz | a A amp -/+5 deg | d D direction -/+15 | l L lag -/+15 | <- -> yaw bias | "
+        "up down pitch bias | space amplitude 0 | q quit (gentle stop) | Ctrl-C stop now (motor off)")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    allow_negative_values(p)
+    add_bus_arguments(p)
+    s = p.add_argument_group("the swing (default: [cpg])")
+    s.add_argument("--freq-hz", type=float, metavar="F")
+    s.add_argument("--amp-deg", type=float, metavar="A", help="swing amplitude theta")
+    s.add_argument("--dir-deg", type=float, metavar="D", help="direction: 0 yaw (servo), 90 pitch (motor)")
+    s.add_argument("--lag-deg", type=float, metavar="L", help="lag of oscillator 2: 0 planar, +-90 ellipse")
+    s.add_argument("--bias1-deg", type=float, metavar="B", help="yaw bias (steering)")
+    s.add_argument("--bias2-deg", type=float, metavar="B", help="pitch bias")
+    s.add_argument("--for", dest="duration", type=float, metavar="S", help="run S seconds, then stop gently")
+    s.add_argument("--max-amp-deg", type=float, metavar="A", help="narrow [cpg] amp_max_deg")
+    s.add_argument("--max-freq-hz", type=float, metavar="F", help="narrow [cpg] freq_max_hz")
+    s.add_argument("--amp-rate", type=float, default=_RATES.amp_deg_per_s, metavar="DEG/S", help="amplitude change rate")
+    s.add_argument("--freq-rate", type=float, default=_RATES.freq_hz_per_s, metavar="HZ/S", help="frequency change rate")
+    s.add_argument("--turn-rate", type=float, default=_RATES.dir_deg_per_s, metavar="DEG/S", help="direction and lag change rate")
+    p.add_argument("--servo", choices=("pwm", "dry-run", "none"), help="the servo: its PWM output (default), encoded only, or none "
+                   "(default with --sim: dry-run)")
+    add_pwm_arguments(p)
+    p.add_argument("--config", metavar="FILE", default=None, help="TOML configuration (default: the built-in defaults)")
+    p.add_argument("--json", action="store_true", help="print the final state and the measured swing as one JSON object")
+
+
+def _limits_and_target(args: argparse.Namespace, cfg: Any) -> tuple[Any, Any, Any]:
+    from firmware_py.models.cpg import CpgCommand, CpgCommandError, CpgLimits, check_command
+
+    lim = cfg.limits()
+    try:
+        limits = CpgLimits(freq_min_hz=lim.freq_min_hz, bias_max_deg=lim.bias_max_deg,
+                           freq_max_hz=narrow_max("--max-freq-hz", args.max_freq_hz, lim.freq_max_hz, "[cpg] freq_max_hz", "Hz"),
+                           amp_max_deg=narrow_max("--max-amp-deg", args.max_amp_deg, lim.amp_max_deg, "[cpg] amp_max_deg", "deg"))
+    except ValueError as exc:
+        raise JogError(str(exc)) from exc
+    pick = {n: getattr(args, n) if getattr(args, n) is not None else getattr(cfg, n)
+            for n in ("freq_hz", "amp_deg", "dir_deg", "lag_deg", "bias1_deg", "bias2_deg")}
+    try:
+        target = check_command(CpgCommand(**pick), limits)
+    except CpgCommandError as exc:
+        raise JogError(f"{exc}; nothing moved") from exc
+    start = replace(target, amp_deg=0.0, bias1_deg=0.0, bias2_deg=0.0)  # from rest
+    cpg_cfg = replace(cfg, freq_max_hz=limits.freq_max_hz, amp_max_deg=limits.amp_max_deg, freq_hz=start.freq_hz,
+                      amp_deg=0.0, dir_deg=start.dir_deg, lag_deg=start.lag_deg, bias1_deg=0.0, bias2_deg=0.0)
+    return limits, target, cpg_cfg
+
+
+def _servo(args: argparse.Namespace, config: Any) -> Any:
+    from tools.jog.cpg_swing import ServoOut
+    from tools.jog.pwm_port import open_port, port_config
+
+    mode = args.servo or ("dry-run" if args.sim else "pwm")
+    port = open_port("servo", port_config(config, "servo", "the servo (or --servo dry-run / none)", args)) if mode == "pwm" else None
+    return ServoOut(config.servo, port, mode)
+
+
+def main(args: argparse.Namespace) -> int:
+    from drivers.htmotor.driver import HtMotor
+    from tools.jog.cpg_steer import CommandSlew
+    from tools.jog.cpg_swing import Swing
+    from tools.jog.motor_actions import start_guardian
+    from tools.jog.motor_link import MotorLink
+
+    setup = resolve(args)
+    config = setup.config
+    limits, target, cpg_cfg = _limits_and_target(args, config.cpg)
+    try:
+        rates = SteerRates(freq_hz_per_s=args.freq_rate, amp_deg_per_s=args.amp_rate, dir_deg_per_s=args.turn_rate,
+                           lag_deg_per_s=args.turn_rate)
+    except ValueError as exc:
+        raise JogError(str(exc)) from exc
+    mcfg = motor_config(args, setup)
+    interactive = args.duration is None and sys.stdin.isatty() and sys.stdout.isatty()
+    servo = _servo(args, config)
+    with motor_bus(args, setup) as (spec, bus):
+        link = MotorLink(HtMotor(bus, mcfg), spec)
+        link.connect()
+        why = link.blocking_fault()
+        if why is not None:
+            raise JogError(why, EXIT_REFUSED, link.snapshot())
+        link.guardian = start_guardian(args, spec, mcfg.motor_id)
+        swing = Swing(config, cpg_cfg, link, servo, CommandSlew(replace(target, amp_deg=0.0, bias1_deg=0.0, bias2_deg=0.0),
+                                                                   target, limits, rates))
+        with interrupts_stop():
+            try:
+                until = _run_keys(swing) if interactive else _run_for(swing, args.duration)
+                ran = swing.slew.applied
+                _gentle_stop(swing)
+            except KeyboardInterrupt:
+                link.stop("interrupted: motor off")
+                link.close()
+                servo.to_neutral()
+                raise JogError("interrupted: motor off, servo at neutral", EXIT_INTERRUPTED, _result(swing, None)) from None
+            except BaseException:
+                link.close()
+                servo.to_neutral()
+                raise
+        result = {**_result(swing, until), "swing": _command(ran), "result": "stopped"}
+    m = result["measured"]
+    emit(result, args, f"swing {ran.freq_hz:g} Hz, {ran.amp_deg:g} deg at {ran.dir_deg:g} deg, lag {ran.lag_deg:g}: "
+                       f"motor +-{fmt(m['motor_amp_deg'], '.1f')} deg (set-point +-{fmt(m['gamma2_setpoint_amp_deg'], '.1f')}), "
+                       f"servo set-point +-{fmt(m['gamma1_setpoint_amp_deg'], '.1f')} deg; stopped: motor off, servo at neutral")
+    return 0
+
+
+def _check(swing: Any) -> None:
+    if swing.link.failure:
+        raise JogError(swing.link.failure, EXIT_FAILED, _result(swing, None))
+
+
+def _run_for(swing: Any, duration: float | None) -> float:
+    t_next = time.monotonic()
+    end = None if duration is None else t_next + duration
+    while end is None or time.monotonic() < end:
+        swing.step()
+        _check(swing)
+        t_next = max(t_next + LOOP_S, time.monotonic())
+        time.sleep(max(0.0, t_next - time.monotonic()))
+    return time.monotonic()
+
+
+def _gentle_stop(swing: Any, timeout_s: float = 5.0) -> None:
+    swing.slew.set_target(replace(swing.slew.target, amp_deg=0.0, bias1_deg=0.0, bias2_deg=0.0))
+    end = time.monotonic() + timeout_s
+    while not swing.resting and time.monotonic() < end:
+        swing.step()
+        _check(swing)
+        time.sleep(LOOP_S)
+    swing.link.close()
+    swing.servo.to_neutral()
+
+
+_STEER = {"f": ("freq_hz", -0.1), "F": ("freq_hz", 0.1), "a": ("amp_deg", -5.0), "A": ("amp_deg", 5.0),
+          "d": ("dir_deg", -15.0), "D": ("dir_deg", 15.0), "l": ("lag_deg", -15.0), "L": ("lag_deg", 15.0),
+          "LEFT": ("bias1_deg", -5.0), "RIGHT": ("bias1_deg", 5.0), "UP": ("bias2_deg", 5.0), "DOWN": ("bias2_deg", -5.0)}
+
+
+def _run_keys(swing: Any) -> float:
+    from tools.jog.interactive import Screen, read_keys
+
+    screen = Screen(sys.stdout)
+    fd = sys.stdin.fileno()
+    saved = termios.tcgetattr(fd)
+    tty.setcbreak(fd)
+    screen.event(KEYS)
+    pending, next_render = b"", 0.0
+    try:
+        while True:
+            swing.step()
+            _check(swing)
+            if select.select([fd], [], [], LOOP_S)[0]:
+                keys, pending = read_keys(pending + os.read(fd, 64))
+                for k in keys:
+                    if k in "q\x04":
+                        return time.monotonic()
+                    _steer(swing, k)
+            if time.monotonic() >= next_render:
+                screen.status(_line(swing))
+                next_render = time.monotonic() + 0.1
+    finally:
+        termios.tcsetattr(fd, termios.TCSADRAIN, saved)
+        sys.stdout.write("\n")
+
+
+def _steer(swing: Any, k: str) -> None:
+    t = swing.slew.target
+    if k == " ":
+        swing.slew.set_target(replace(t, amp_deg=0.0))
+    elif k in _STEER:
+        name, step = _STEER[k]
+        swing.slew.set_target(swing.slew.clamp(replace(t, **{name: getattr(t, name) + step})))
+
+
+def _line(swing: Any) -> str:
+    a, s = swing.slew.applied, swing.link.state
+    sp = swing.ik.last
+    return (f"{a.freq_hz:4.2f} Hz  amp {a.amp_deg:5.1f} deg  dir {a.dir_deg:5.1f}  lag {a.lag_deg:+6.1f}  | "
+            f"g2 {fmt(sp.gamma2_deg if sp else None, '+6.1f')} motor {fmt(s.angle_deg, '+6.1f')} deg  "
+            f"g1 {fmt(sp.gamma1_deg if sp else None, '+6.1f')} deg  {fmt(s.current_a, '4.2f')} A  "
+            f"{fmt(s.temperature_c, '5.1f')} C  faults: {', '.join(swing.link.faults()) or 'none'}")
+
+
+def _command(c: Any) -> dict[str, float]:
+    return {k: round(getattr(c, k), 6) for k in ("freq_hz", "amp_deg", "dir_deg", "lag_deg", "bias1_deg", "bias2_deg")}
+
+
+def _result(swing: Any, until: float | None) -> dict[str, Any]:
+    """The motor's state, the command (applied now) and the swing measured over the two cycles before ``until``."""
+    return {**swing.link.snapshot(), "device": "cpg", "servo": swing.servo.mode, "command": _command(swing.slew.applied),
+            "measured": swing.measure(until if until is not None else time.monotonic()),
+            "steps": swing.steps, "motor_setpoint_clamps": swing.motor_clamps, "ik": swing.ik.counters(),
+            "servo_angle_deg": swing.servo.angle_deg, "servo_pulse_us": swing.servo.pulse_us}
