@@ -20,6 +20,11 @@ fault and disarms; the interlock then refuses to arm until :meth:`reset_fault`,
 and keeps ramping from the last pulse known to be on the port. Nothing here
 raises out of :meth:`update`: the caller's crash cannot stop the ramp.
 
+At run time :meth:`AmpInterlock.retune` may narrow the envelope (never beyond the one
+it started with) and lower the slew limit. Requests are clamped to the new envelope at
+once; an output still outside it ramps in at the slew limit: until it is in, the
+envelope checked is the new one stretched to the present output, shrinking as it moves.
+
 A final gate re-checks each pulse from scratch (period, envelope, hard limits,
 step) right before the port write and refuses to write one that fails; by
 construction it never trips, and ``gate_refusals`` counts if it ever does.
@@ -77,10 +82,13 @@ class AmpInterlock:
         self.cal = Calibration(cfg.calibration)
         self.timing: EpwmTiming = choose_timing(cfg.period_ns, cfg.epwm_sysclk_hz)
         self.period_ns = cfg.period_ns
-        self._vmin = max(cfg.min_volts, HARD_MIN_VOLTS)
-        self._vmax = min(cfg.max_volts, HARD_MAX_VOLTS)
+        self._start = cfg  # retune() never goes beyond its envelope or its slew limit
+        # the envelope requests are clamped to (volts, CMPA counts), and the one the gate checks:
+        # the same, but stretched to the present output while it ramps into a narrowed envelope
+        self._tmin, self._tmax = max(cfg.min_volts, HARD_MIN_VOLTS), min(cfg.max_volts, HARD_MAX_VOLTS)
+        self._vmin, self._vmax = self._tmin, self._tmax
         self._slew_per_ns = cfg.slew_v_per_s / 1e9
-        self._lo, self._hi = self._envelope_counts()
+        self._tlo, self._thi = self._lo, self._hi = self._envelope_counts(self._tmin, self._tmax)
         self.safe_count = self._nearest_count(cfg.safe_volts)
         self.safe_pulse_ns = self.timing.counts_to_int_ns(self.safe_count)
         self.armed = False
@@ -98,7 +106,7 @@ class AmpInterlock:
         """The voltage a CMPA count encodes, through the integer-ns pulse a port is given."""
         return self.cal.pulse_ns_to_volts(self.timing.counts_to_int_ns(count))
 
-    def _envelope_counts(self) -> tuple[int, int]:
+    def _envelope_counts(self, vmin: float, vmax: float) -> tuple[int, int]:
         t = self.timing
         ns_lo = math.ceil(self.cal.pulses_us[0] * 1000)
         ns_hi = math.floor(self.cal.pulses_us[-1] * 1000)
@@ -108,11 +116,11 @@ class AmpInterlock:
         c_hi = min(t.ns_to_counts_floor(ns_hi) + 1, t.tbprd)
         while c_hi > 0 and t.counts_to_int_ns(c_hi) > ns_hi:
             c_hi -= 1
-        lo = self._search(c_lo, c_hi, lambda c: self.volts_of_count(c) >= self._vmin)
-        hi = self._search(c_lo, c_hi, lambda c: self.volts_of_count(c) > self._vmax) - 1
+        lo = self._search(c_lo, c_hi, lambda c: self.volts_of_count(c) >= vmin)
+        hi = self._search(c_lo, c_hi, lambda c: self.volts_of_count(c) > vmax) - 1
         if lo > hi or lo < c_lo or hi > c_hi:
             raise AmplifierConfigError(
-                f"amplifier channel {self.channel}: the envelope {self._vmin}..{self._vmax} V contains no "
+                f"amplifier channel {self.channel}: the envelope {vmin}..{vmax} V contains no "
                 f"ePWM step of the calibration table; widen the envelope")
         return lo, hi
 
@@ -128,10 +136,55 @@ class AmpInterlock:
                 a = m + 1
         return a
 
-    def _nearest_count(self, volts: float) -> int:
+    def _nearest_count(self, volts: float, target: bool = False) -> int:
+        """The count nearest ``volts`` inside the gate's envelope (``target``: the requests' envelope)."""
         ns = round(self.cal.volts_to_pulse_us(volts) * 1000)
         c = self.timing.ns_to_counts_nearest(ns)
-        return min(max(c, self._lo), self._hi)
+        lo, hi = (self._tlo, self._thi) if target else (self._lo, self._hi)
+        return min(max(c, lo), hi)
+
+    # ---- a narrower envelope, a lower slew limit while running -------------------
+    def retune(self, cfg: AmplifierConfig) -> None:
+        """Take ``cfg``'s envelope and slew limit from the next update on (see the module doc).
+
+        Raises :class:`AmplifierConfigError` (nothing changed) for an envelope wider or a slew
+        limit higher than at start-up, or a change of anything else (calibration, period,
+        safe level, clock).
+        """
+        if not isinstance(cfg, AmplifierConfig):
+            raise AmplifierConfigError(f"amplifier channel {self.channel}: expected an AmplifierConfig")
+        cfg.__post_init__()
+        for name in ("period_us", "calibration", "safe_volts", "epwm_sysclk_hz"):
+            if getattr(cfg, name) != getattr(self.cfg, name):
+                raise AmplifierConfigError(f"amplifier.{name} cannot change on a running interlock; restart with it")
+        s = self._start
+        if cfg.min_volts < s.min_volts or cfg.max_volts > s.max_volts or cfg.slew_v_per_s > s.slew_v_per_s:
+            raise AmplifierConfigError(
+                f"amplifier {self.channel}: {cfg.min_volts:g}..{cfg.max_volts:g} V at {cfg.slew_v_per_s:g} V/s is beyond "
+                f"the start-up {s.min_volts:g}..{s.max_volts:g} V at {s.slew_v_per_s:g} V/s: only narrower, slower")
+        tmin, tmax = max(cfg.min_volts, HARD_MIN_VOLTS), min(cfg.max_volts, HARD_MAX_VOLTS)
+        tlo, thi = self._envelope_counts(tmin, tmax)
+        self.cfg = cfg
+        self._tmin, self._tmax, self._tlo, self._thi = tmin, tmax, tlo, thi
+        self._slew_per_ns = cfg.slew_v_per_s / 1e9
+        self.safe_count = self._nearest_count(cfg.safe_volts, target=True)
+        self.safe_pulse_ns = self.timing.counts_to_int_ns(self.safe_count)
+        self._stretch()
+
+    def _stretch(self) -> None:
+        """The gate's envelope: the requests' one stretched to the present output (never beyond start-up)."""
+        c = self._count
+        if c is None or self._tlo <= c <= self._thi:
+            self._lo, self._hi, self._vmin, self._vmax = self._tlo, self._thi, self._tmin, self._tmax
+            return
+        v = self.volts_of_count(c)
+        self._lo, self._hi = min(self._tlo, c), max(self._thi, c)
+        self._vmin, self._vmax = min(self._tmin, v), max(self._tmax, v)
+
+    @property
+    def envelope_volts(self) -> tuple[float, float]:
+        """The envelope in effect (the requests are clamped to it)."""
+        return self._tmin, self._tmax
 
     def _adopt_port_state(self) -> None:
         """A channel already driven (a restart after a crash) ramps from where it is.
@@ -226,11 +279,11 @@ class AmpInterlock:
         if isinstance(volts, bool) or not isinstance(volts, (int, float)) or not math.isfinite(volts):
             self.counts["nonfinite"] += 1
             return self.safe_count, False
-        clamped = not self._vmin <= volts <= self._vmax
+        clamped = not self._tmin <= volts <= self._tmax
         if clamped:
             self.counts["clamped"] += 1
-        v = min(max(float(volts), self._vmin), self._vmax)
-        return self._nearest_count(v), clamped
+        v = min(max(float(volts), self._tmin), self._tmax)
+        return self._nearest_count(v, target=True), clamped
 
     def _step(self, target: int, budget_v: float) -> int | None:
         """The count nearest ``target`` whose voltage is within ``budget_v`` of the present one.
@@ -323,6 +376,8 @@ class AmpInterlock:
         self._pulse_ns = pulse_ns
         self._edge_count = None
         self._t_change_ns = self.clock.now_ns()
+        if self._lo != self._tlo or self._hi != self._thi:
+            self._stretch()
 
     def _output(self, requested: float | None, clamped: bool, slew_limited: bool) -> AmpChannelOutput:
         return AmpChannelOutput(

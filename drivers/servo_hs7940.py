@@ -78,16 +78,19 @@ class ServoEncoder:
 
     def __init__(self, cfg: ServoConfig) -> None:
         self.cfg = cfg
+        #: the clamp in effect, (min, max) deg: the configured travel, narrowed while running by the servo task
+        self.travel = (cfg.min_angle_deg, cfg.max_angle_deg)
         self.clamped = 0
         self.refused = 0
 
     def encode(self, angle_deg: float) -> ServoPulse:
-        """The pulse for ``angle_deg``, clamped into the configured travel."""
+        """The pulse for ``angle_deg``, clamped into the travel in effect (``travel``)."""
         c = self.cfg
         if isinstance(angle_deg, bool) or not isinstance(angle_deg, (int, float)) or not math.isfinite(angle_deg):
             self.refused += 1
             raise ServoCommandError(f"servo angle must be a finite number of degrees, got {angle_deg!r}")
-        applied = min(max(float(angle_deg), c.min_angle_deg), c.max_angle_deg)
+        lo, hi = self.travel
+        applied = min(max(float(angle_deg), lo), hi)
         clamped = applied != angle_deg
         if clamped:
             self.clamped += 1

@@ -128,11 +128,11 @@ def test_out_of_range_is_refused_and_the_current_value_sent_back(rig: Rig, name:
 def test_a_section_without_a_live_owner_is_refused(rig: Rig) -> None:
     rig.step(50)
     t = rig.mark()
-    rig.gcs.mav.param_set_send(1, 1, b"SRV_SPEED_DPS", 300.0, mav2.MAV_PARAM_TYPE_REAL32)
-    m = rig.until(lambda: _values(rig, t).get("SRV_SPEED_DPS"))
-    assert m.param_value == pytest.approx(rig.config.servo.speed_deg_per_s)
+    rig.gcs.mav.param_set_send(1, 1, b"KIN_A_MM", 20.0, mav2.MAV_PARAM_TYPE_REAL32)  # the IK's model: set at start
+    m = rig.until(lambda: _values(rig, t).get("KIN_A_MM"))
+    assert m.param_value == pytest.approx(_f32(rig.config.kinematics.a_mm))
     rig.step(30)
-    assert any("cannot change while running" in x.text for x in rig.gcs.of("STATUSTEXT", t))
+    assert any(x.text == "KIN_A_MM: [kinematics] cannot change while running" for x in rig.gcs.of("STATUSTEXT", t))
 
 
 def test_a_float32_bound_counts_as_the_bound() -> None:
@@ -164,10 +164,10 @@ def test_owners_can_take_their_section_live() -> None:
             self.got: list[Any] = []
 
         def reconfigure(self, section: str, value: Any) -> bool:
-            if section != "servo":
+            if section != "kinematics":
                 return False
-            if value.speed_deg_per_s > 1000:
-                raise ValueError("too fast for this linkage")
+            if value.l_mm > 300:
+                raise ValueError("too long for this tail")
             self.got.append(value)
             return True
 
@@ -176,14 +176,14 @@ def test_owners_can_take_their_section_live() -> None:
     r.fw.parts.objects["owner"] = owner
     try:
         r.step(20)
-        for v, ok in ((400.0, True), (2000.0, False)):
+        for v, ok in ((220.0, True), (400.0, False)):
             t = r.mark()
-            r.gcs.mav.param_set_send(1, 1, b"SRV_SPEED_DPS", v, mav2.MAV_PARAM_TYPE_REAL32)
-            m = r.until(lambda: _values(r, t).get("SRV_SPEED_DPS"))
-            assert m.param_value == (v if ok else 400.0)
-        assert [g.speed_deg_per_s for g in owner.got] == [400.0]
+            r.gcs.mav.param_set_send(1, 1, b"KIN_L_MM", v, mav2.MAV_PARAM_TYPE_REAL32)
+            m = r.until(lambda: _values(r, t).get("KIN_L_MM"))
+            assert m.param_value == (v if ok else 220.0)
+        assert [g.l_mm for g in owner.got] == [220.0]
         r.step(30)
-        assert any("too fast" in x.text for x in r.gcs.of("STATUSTEXT"))
+        assert any(x.text == "KIN_L_MM: too long for this tail" for x in r.gcs.of("STATUSTEXT"))
     finally:
         r.close()
 

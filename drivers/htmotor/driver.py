@@ -34,6 +34,7 @@ log = logging.getLogger(__name__)
 Mode = Literal["off", "position", "speed", "power", "origin"]
 _MAX_FRAMES_PER_POLL = 4096
 _QUIET_NS = 1_000_000_000  # error frames / lost replies: their fault clears after 1 s without any
+_FIXED = ("motor_id", "gear_ratio", "counts_per_rev", "invert", "reply_timeout_ms", "silent_after_ms")
 
 
 class HtMotor:
@@ -64,6 +65,7 @@ class HtMotor:
         self._held = False  # a bound stop has been sent since the last motion command
         self._cpd = self.cfg.counts_per_output_deg
         self._sign = -1.0 if self.cfg.invert else 1.0
+        self._reply_code = {c.name: c.code for c in codec.protocol.commands if c.replies}  # commands answered
 
     # ---- context manager: safe whatever happens ------------------------------
     def __enter__(self) -> HtMotor:
@@ -78,6 +80,19 @@ class HtMotor:
     @property
     def where(self) -> str:
         return f"motor id {self.cfg.motor_id} on {getattr(self.bus, 'channel_info', type(self.bus).__name__)}"
+
+    def update_limits(self, config: MotorConfig) -> None:
+        """Take new bounds, speed and power limits and watchdog from ``config``, from the next command on.
+
+        The motor's identity, gearing, encoder and reply timing cannot change on a running
+        driver (:class:`MotorCommandError`); a new ``max_speed_rpm`` is sent with the next
+        position command.
+        """
+        for name in _FIXED:
+            if getattr(config, name) != getattr(self.cfg, name):
+                raise MotorCommandError(f"motor.{name} cannot change on a running driver "
+                                        f"({getattr(self.cfg, name)!r} -> {getattr(config, name)!r}); restart with it")
+        self.cfg = config
 
     # ---- commands --------------------------------------------------------------
     def motor_off(self) -> None:
@@ -260,9 +275,9 @@ class HtMotor:
         self.faults.pop("bus-error", None)
         self.counts["sent"] += 1
         self._last_tx_ns = now
-        c = self.codec.protocol.command(command)
-        if c.replies:
-            self.replies.sent(c.code, now)
+        code = self._reply_code.get(command)
+        if code is not None:
+            self.replies.sent(code, now)
 
     def _bus_fix(self) -> str:
         return ("check that the CAN interface is up (ip link show), that its bitrate is the motor's "

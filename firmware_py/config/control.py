@@ -78,10 +78,11 @@ class CpgConfig:
 class IkConfig:
     """The actuators' ranges: a setpoint outside is clamped, counted and flagged."""
 
-    gamma1_min_deg: float = field(default=-90.0, metadata={"min": -360.0, "max": 360.0, "unit": "deg", "doc": "servo (yaw disc) lowest angle"})
-    gamma1_max_deg: float = field(default=90.0, metadata={"min": -360.0, "max": 360.0, "unit": "deg", "doc": "servo (yaw disc) highest angle"})
-    gamma2_min_deg: float = field(default=-90.0, metadata={"min": -360.0, "max": 360.0, "unit": "deg", "doc": "motor (pitch disc) lowest angle"})
-    gamma2_max_deg: float = field(default=90.0, metadata={"min": -360.0, "max": 360.0, "unit": "deg", "doc": "motor (pitch disc) highest angle"})
+    gamma1_min_deg: float = field(default=-90.0, metadata={"min": -360.0, "max": 360.0, "unit": "deg", "param": "IK_G1_MIN_DEG", "doc": "servo (yaw disc) lowest angle"})
+    gamma1_max_deg: float = field(default=90.0, metadata={"min": -360.0, "max": 360.0, "unit": "deg", "param": "IK_G1_MAX_DEG", "doc": "servo (yaw disc) highest angle"})
+    gamma2_min_deg: float = field(default=-90.0, metadata={"min": -360.0, "max": 360.0, "unit": "deg", "param": "IK_G2_MIN_DEG", "doc": "motor (pitch disc) lowest angle"})
+    gamma2_max_deg: float = field(default=90.0, metadata={"min": -360.0, "max": 360.0, "unit": "deg", "param": "IK_G2_MAX_DEG", "doc": "motor (pitch disc) highest angle"})
+    range_rate_deg_per_s: float = field(default=90.0, metadata={"min": 1.0, "max": 100000.0, "unit": "deg/s", "doc": "a range changed while running (MAVLink) moves to its new bounds at this rate where a setpoint is held at them (no step)"})
 
     def __post_init__(self) -> None:
         for n in ("1", "2"):

@@ -187,6 +187,24 @@ def to_table(obj: Any) -> Any:
     return obj
 
 
+def check_section(obj: Any, prefix: str) -> None:
+    """Re-run the loader's per-field checks (range, choices, finite) on a built section.
+
+    For a section made with ``dataclasses.replace`` (whose ``__post_init__`` has run)
+    at run time, e.g. a MAVLink PARAM_SET: it is then as valid as one loaded from TOML.
+    Raises :class:`ConfigError` naming the dotted key.
+    """
+    h = hints(type(obj))
+    for f in dataclasses.fields(obj):
+        key, value, typ = _join(prefix, f.name), getattr(obj, f.name), h[f.name]
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            check_section(value, key)
+        elif get_origin(typ) is Literal and value not in get_args(typ):
+            raise ConfigError(key, value, "one of " + ", ".join(repr(a) for a in get_args(typ)))
+        else:
+            _check_range(key, value, f.metadata, typ)
+
+
 def field_docs(cls: type, prefix: str = "") -> list[tuple[str, str, str]]:
     """(key, allowed, doc) for every field, recursively: for ``config --explain``."""
     rows: list[tuple[str, str, str]] = []

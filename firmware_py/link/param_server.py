@@ -86,19 +86,22 @@ class ParamServer:
             self.counts["unknown"] += 1
             return None
         spec = self.specs[i]
+        detail = None
         try:
             value = from_wire(spec, float(wire_value))
             section, new_section = with_value(self.cfg, spec, value)
             try:
                 taken = self._apply(section, new_section)
             except ValueError as exc:
-                raise ParamRefused(f"{spec.name}: refused by [{section}]: {exc}") from exc
+                # the owner's whole reason goes to the log; its short form (if any) fits a STATUSTEXT
+                detail = f"{spec.name}: refused by [{section}]: {exc}"
+                raise ParamRefused(f"{spec.name}: {getattr(exc, 'short', None) or exc}") from exc
             if not taken:
                 raise ParamRefused(f"{spec.name}: [{section}] cannot change while running")
         except ParamRefused as exc:
             self.counts["sets_refused"] += 1
             self._queue([i], first=True)
-            log.warning("PARAM_SET refused: %s", exc)
+            log.warning("PARAM_SET refused: %s", detail or exc)
             return str(exc)
         self.cfg = dataclasses.replace(self.cfg, **{section: new_section})
         self.counts["sets_accepted"] += 1

@@ -72,6 +72,10 @@ class CpgParams:
             raise ValueError(f"cpg transition_cycles = {self.transition_cycles!r}: give a finite number >= 0")
 
 
+def _scaled(a: tuple[float, float, float, float], s: float) -> tuple[float, float, float, float]:
+    return a[0] * s, a[1] * s, a[2] * s, a[3] * s
+
+
 def _alphas(cmd: CpgCommand, k: float) -> tuple[float, float, float, float]:
     """(re, im) of alpha1 and alpha2 for ``cmd``."""
     c1, c2 = cmd.components_deg()
@@ -116,6 +120,37 @@ class HopfCpg:
         except CpgCommandError as exc:
             raise CpgCommandError(f"{exc}; the previous command stays in effect") from None
         self._begin_transition()
+        return self._cmd
+
+    def retune(self, params: CpgParams, command: CpgCommand | None = None) -> CpgCommand:
+        """New weights, gain, transition, bias slew, substep or limits (and ``command``, checked
+        against the new limits) from the next step on; returns the command in effect.
+
+        The output does not step: a new gain ``k`` rescales the state (and the targets)
+        by ``k_old / k_new``, so ``xi = k y`` is the same and the commanded limit cycle
+        in degrees too; the others change the dynamics only. The coupling cannot change
+        (its limit cycle and its transitions differ). Raises ValueError, nothing changed,
+        for another coupling or a command (the running one if None) outside the new limits.
+        """
+        if params.coupling != self.params.coupling:
+            raise ValueError(f"cpg coupling {self.params.coupling!r} -> {params.coupling!r}: the couplings have "
+                             "different limit cycles; change it in the configuration and restart")
+        try:
+            cmd = check_command(self._cmd if command is None else command, params.limits)
+        except CpgCommandError as exc:
+            raise CpgCommandError(f"{exc} under the new limits; nothing was changed") from None
+        s = self.params.k / params.k
+        if s != 1.0:
+            self.x1, self.y1, self.x2, self.y2 = self.x1 * s, self.y1 * s, self.x2 * s, self.y2 * s
+            self._alpha, self._from, self._to = _scaled(self._alpha, s), _scaled(self._from, s), _scaled(self._to, s)
+        self.params = params
+        if self._s < 1.0 and not (params.coupling == "default" and params.transition_cycles > 0):
+            self._alpha = self._from = self._to  # no transition any more: the target at once (the state is untouched)
+            self._s = 1.0
+        self._dirty = True
+        if command is not None:
+            self._cmd = cmd
+            self._begin_transition()
         return self._cmd
 
     def _begin_transition(self) -> None:

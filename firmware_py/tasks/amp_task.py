@@ -9,6 +9,13 @@ at the slew limit and hold it. The interlock update runs whatever happened
 before it in this task, so no exception here can stop a ramp. A channel whose
 port refuses a write latches a fault: every channel is disarmed and a safe
 stop is requested. Publishes ``amp.output``.
+
+:meth:`AmpTask.reconfigure` takes a new ``[amplifier]`` while running (MAVLink PARAM_SET):
+the envelope may only be narrowed inside the start-up one (itself inside the MFC limits
+-500...+1500 V), the slew limit and the stale-command time only lowered. Each channel's
+interlock clamps requests to the new envelope at once and ramps an output outside it in
+at the slew limit (:meth:`~drivers.interlock.AmpInterlock.retune`). The calibration, the
+period, the ePWM clock and the safe level are fixed while running.
 """
 from __future__ import annotations
 
@@ -17,13 +24,18 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from drivers.amd2012 import AmplifierConfig
+from drivers.amd2012 import AmplifierConfig, AmplifierConfigError
 from drivers.interlock import AmpChannelOutput, AmpInterlock
 from firmware_py.profiles.common import BuildContext
+from firmware_py.tasks.live import Kind, LiveChangeRefused, live_changes
 
 log = logging.getLogger(__name__)
 
 CHANNELS = ("amp1", "amp2", "amp3", "amp4")
+#: what [amplifier] may change while running (see firmware_py.tasks.live)
+LIVE: dict[str, Kind] = {"min_volts": "floor", "max_volts": "ceiling", "slew_v_per_s": "ceiling",
+                         "stale_command_ms": "ceiling"}
+FIXED_WHY = "the calibration, PWM period, ePWM clock and safe level are set at start-up"
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,8 +55,9 @@ class AmpTask:
     def __init__(self, ctx: BuildContext, cfg: AmplifierConfig, channels: tuple[str, ...] = CHANNELS,
                  source: str = "mfc.drive") -> None:
         self.ctx = ctx
-        self.cfg = cfg
+        self.startup = self.cfg = cfg
         self.source = source
+        self.reconfigured = 0
         self.interlocks = [AmpInterlock(ch, ctx.ports.pwm(ch), cfg, ctx.ports.clock) for ch in channels]
         self._stopping = False
         self._stale = False
@@ -110,6 +123,23 @@ class AmpTask:
                 il.arm()  # refused while the channel has a latched fault
         return list(volts)
 
+    def reconfigure(self, section: str, value: Any) -> bool:
+        """Take a new ``[amplifier]``; False for another section. Raises LiveChangeRefused (nothing
+        changed) for a fixed field, an envelope wider or a slew limit higher than at start-up."""
+        if section != "amplifier":
+            return False
+        changed = live_changes("amplifier", self.startup, self.cfg, value, LIVE, FIXED_WHY)
+        if changed:
+            try:  # the channels share one configuration: if the first takes it, all do
+                for il in self.interlocks:
+                    il.retune(value)
+            except AmplifierConfigError as exc:
+                raise LiveChangeRefused(str(exc), "refused by the interlock") from exc
+            self.reconfigured += 1
+            log.info("amplifiers: %s", ", ".join(f"{k} = {v:g}" for k, v in changed.items()))
+        self.cfg = value
+        return True
+
     def _disarm_all(self, reason: str) -> None:
         for il in self.interlocks:
             il.disarm(reason)
@@ -138,5 +168,6 @@ class AmpTask:
         for il in self.interlocks:
             for k, v in il.counts.items():
                 total[k] = total.get(k, 0) + v
-        total.update(stale_commands=self.stale_commands, bad_commands=self.bad_commands, task_errors=self.task_errors)
+        total.update(stale_commands=self.stale_commands, bad_commands=self.bad_commands, task_errors=self.task_errors,
+                     reconfigured=self.reconfigured)
         return total

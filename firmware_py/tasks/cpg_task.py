@@ -8,19 +8,37 @@ at run time :meth:`CpgTask.set_command` (the link's entry point) validates a
 refused with :class:`~firmware_py.models.cpg.CpgCommandError` and the previous
 command stays -- and the oscillators carry their state into the new swing, so the
 output never steps. ``cpg.command`` is published at start and on every change.
+
+:meth:`CpgTask.reconfigure` takes a new ``[cpg]`` while running (MAVLink PARAM_SET):
+the swing command (frequency, amplitude, direction, lag, biases) goes through the
+same validated command path, ramped in over ``transition_cycles``; the weights h1,
+h2, the gain k (the state is rescaled: no step), the transition length and the
+substep change the dynamics only; the command limits and the bias slew may only be
+narrowed inside the start-up ones (a running command outside is brought inside,
+smoothly); the coupling is fixed while running.
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass
 from typing import Any
 
 from firmware_py.config.control import CpgConfig
-from firmware_py.models.cpg import CpgCommand, CpgCommandError, HopfCpg
+from firmware_py.models.cpg import CpgCommand, CpgCommandError, CpgLimits, HopfCpg
 from firmware_py.profiles.common import BuildContext, Parts, task
+from firmware_py.tasks.live import Kind, LiveChangeRefused, live_changes
 from firmware_py.topics import Topics
 
 log = logging.getLogger(__name__)
+
+COMMAND_FIELDS = ("freq_hz", "amp_deg", "dir_deg", "lag_deg", "bias1_deg", "bias2_deg")
+#: what [cpg] may change while running (see firmware_py.tasks.live)
+LIVE: dict[str, Kind] = {**dict.fromkeys(COMMAND_FIELDS, "free"), "h1": "free", "h2": "free", "k": "free",
+                         "transition_cycles": "free", "max_substep_ms": "free", "bias_slew_dps": "ceiling",
+                         "freq_min_hz": "floor", "freq_max_hz": "ceiling", "amp_max_deg": "ceiling",
+                         "bias_max_deg": "ceiling"}
+FIXED_WHY = {"coupling": "the two couplings have different limit cycles and transitions"}
 
 
 @dataclass(frozen=True, slots=True)
@@ -45,6 +63,8 @@ class CpgTask:
         self.topics = topics
         self.cpg = HopfCpg(cfg.params(), cfg.command())
         self.coupling = cfg.coupling
+        self.startup = self.cfg = cfg
+        self.reconfigured = 0
         self._last_ns: int | None = None
         self._publish_command = True
         self.commands_accepted = 0
@@ -71,6 +91,29 @@ class CpgTask:
         self._publish_command = True
         return applied
 
+    def reconfigure(self, section: str, value: Any) -> bool:
+        """Take a new ``[cpg]`` (only what changed from the last one); False for another section.
+
+        Raises :class:`~firmware_py.tasks.live.LiveChangeRefused` (nothing changed) for a fixed
+        field, a limit widened beyond the start-up one, or a command outside the limits.
+        """
+        if section != "cpg":
+            return False
+        changed = live_changes("cpg", self.startup, self.cfg, value, LIVE, FIXED_WHY)
+        if changed:
+            params = value.params()
+            cmd = _inside(dataclasses.replace(self.command, **{k: v for k, v in changed.items() if k in COMMAND_FIELDS}),
+                          params.limits)
+            try:
+                applied = self.cpg.retune(params, cmd if cmd != self.command else None)
+            except ValueError as exc:
+                raise LiveChangeRefused(str(exc), "outside the command limits") from exc
+            self._publish_command = True
+            self.reconfigured += 1
+            log.info("cpg reconfigured: %s; command %s", ", ".join(f"{k} = {v!r}" for k, v in changed.items()), applied)
+        self.cfg = value
+        return True
+
     def run(self, now_ns: int) -> None:
         cpg = self.cpg
         if self._last_ns is not None and now_ns > self._last_ns:
@@ -87,7 +130,17 @@ class CpgTask:
 
     def counters(self) -> dict[str, Any]:
         return {"coupling": self.coupling, "steps": self.steps, "commands_accepted": self.commands_accepted,
-                "commands_refused": self.commands_refused}
+                "commands_refused": self.commands_refused, "reconfigured": self.reconfigured}
+
+
+def _inside(cmd: CpgCommand, lim: CpgLimits) -> CpgCommand:
+    """``cmd`` with its frequency, amplitude and biases brought inside ``lim`` (narrowed limits)."""
+    def clip(v: float, lo: float, hi: float) -> float:
+        return lo if v < lo else hi if v > hi else v
+    b = lim.bias_max_deg
+    return dataclasses.replace(cmd, freq_hz=clip(cmd.freq_hz, lim.freq_min_hz, lim.freq_max_hz),
+                               amp_deg=clip(cmd.amp_deg, 0.0, lim.amp_max_deg),
+                               bias1_deg=clip(cmd.bias1_deg, -b, b), bias2_deg=clip(cmd.bias2_deg, -b, b))
 
 
 def install(ctx: BuildContext, parts: Parts) -> CpgTask:

@@ -10,6 +10,12 @@ counters of the run summary. A non-finite input is never passed on: the last
 good setpoint is kept and a fault (action ``hold``) is reported until inputs are
 finite again. ``ik.setpoint`` also carries the requested (unclamped) angles and
 the pose (theta, phi) the clamped setpoint asks of the tail.
+
+:meth:`IkTask.reconfigure` takes a new ``[ik]`` while running (MAVLink PARAM_SET): a
+range may only be narrowed inside the start-up one (and widened back up to it). It
+takes effect without a step in the setpoint: a bound the setpoint is held at moves at
+``range_rate_deg_per_s``, one above (below) it comes straight to it
+(:class:`~firmware_py.tasks.live.RampedRange`).
 """
 from __future__ import annotations
 
@@ -22,11 +28,15 @@ from firmware_py.config.control import IkConfig
 from firmware_py.models.kinematics import KinematicParams, joint_from_drive_deg
 from firmware_py.profiles.common import BuildContext, Parts, task
 from firmware_py.supervisor import Supervisor
+from firmware_py.tasks.live import Kind, RampedRange, live_changes
 from firmware_py.topics import Topics
 
 log = logging.getLogger(__name__)
 
 FAULT_NONFINITE = "ik-input-nonfinite"
+#: what [ik] may change while running (see firmware_py.tasks.live)
+LIVE: dict[str, Kind] = {"gamma1_min_deg": "floor", "gamma1_max_deg": "ceiling", "gamma2_min_deg": "floor",
+                         "gamma2_max_deg": "ceiling", "range_rate_deg_per_s": "ceiling"}
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,11 +61,14 @@ class IkTask:
         self.topics = topics
         self.supervisor = supervisor
         self.kin = kin
-        self.cfg = cfg
+        self.startup = self.cfg = cfg
         self.source = source
         self._g1, self._g2 = kin.yaw_gain, kin.pitch_gain
         self._lo1, self._hi1 = cfg.gamma1_min_deg, cfg.gamma1_max_deg
         self._lo2, self._hi2 = cfg.gamma2_min_deg, cfg.gamma2_max_deg
+        self._ranges: tuple[RampedRange, RampedRange] | None = None  # while a new range takes effect
+        self._t_ns: int | None = None
+        self.reconfigured = 0
         self._seq = 0
         self._was1 = self._was2 = False
         self.setpoints = 0
@@ -78,6 +91,9 @@ class IkTask:
             return
         if self.nonfinite_inputs and self.supervisor.active(FAULT_NONFINITE):
             self.supervisor.clear(FAULT_NONFINITE)
+        if self._ranges is not None:
+            self._ramp(now_ns)
+        self._t_ns = now_ns
         r1 = self._g1 * xi1
         r2 = self._g2 * xi2
         g1 = self._lo1 if r1 < self._lo1 else self._hi1 if r1 > self._hi1 else r1
@@ -90,6 +106,35 @@ class IkTask:
         self.last = IkSetpoint(g1, g2, c1, c2, r1, r2, theta, phi)
         self.setpoints += 1
         self.topics.publish("ik.setpoint", self.last, now_ns)
+
+    def reconfigure(self, section: str, value: Any) -> bool:
+        """Take a new ``[ik]``; False for another section. Raises LiveChangeRefused (nothing changed)
+        for a range wider than the start-up one."""
+        if section != "ik":
+            return False
+        changed = live_changes("ik", self.startup, self.cfg, value, LIVE)
+        self.cfg = value
+        if changed:
+            self.reconfigured += 1
+            r1, r2 = self._ranges or (RampedRange(self._lo1, self._hi1), RampedRange(self._lo2, self._hi2))
+            r1.retarget(value.gamma1_min_deg, value.gamma1_max_deg)
+            r2.retarget(value.gamma2_min_deg, value.gamma2_max_deg)
+            self._ranges = (r1, r2)
+            log.info("ik ranges -> gamma1 [%g, %g], gamma2 [%g, %g] deg", value.gamma1_min_deg, value.gamma1_max_deg,
+                     value.gamma2_min_deg, value.gamma2_max_deg)
+        return True
+
+    def _ramp(self, now_ns: int) -> None:
+        assert self._ranges is not None
+        r1, r2 = self._ranges
+        dt_s = 0.0 if self._t_ns is None else max(0, now_ns - self._t_ns) * 1e-9
+        step = self.cfg.range_rate_deg_per_s * dt_s
+        last = self.last
+        r1.advance(None if last is None else last.gamma1_deg, step)
+        r2.advance(None if last is None else last.gamma2_deg, step)
+        self._lo1, self._hi1, self._lo2, self._hi2 = r1.lo, r1.hi, r2.lo, r2.hi
+        if r1.settled and r2.settled:
+            self._ranges = None
 
     def _count(self, c1: bool, c2: bool, r1: float, r2: float) -> None:
         for i, (now, was, req, lo, hi) in enumerate(((c1, self._was1, r1, self._lo1, self._hi1),
@@ -108,7 +153,7 @@ class IkTask:
             "setpoints": self.setpoints,
             "gamma1_clamp_events": self.clamp_events[0], "gamma1_clamped_ticks": self.clamped_ticks[0],
             "gamma2_clamp_events": self.clamp_events[1], "gamma2_clamped_ticks": self.clamped_ticks[1],
-            "nonfinite_inputs": self.nonfinite_inputs,
+            "nonfinite_inputs": self.nonfinite_inputs, "reconfigured": self.reconfigured,
         }
 
 

@@ -10,18 +10,33 @@ signals are zero (the amplifier task holds the safe level anyway).
 
 :meth:`MfcDriveTask.set_command` is the entry point for a ground station (the
 MAVLink link): keyword-only, ``None`` leaves a parameter as it is.
+
+:meth:`MfcDriveTask.reconfigure` takes a new ``[mfc]`` while running (MAVLink PARAM_SET):
+A1, A2, f1, f2 and omega go through :meth:`set_command` (ramped at the configured
+rates); the frequency cap and the rates may only be lowered and the drive range only
+narrowed inside the start-up ones. A command above a lowered cap is clamped (ramped
+down); a new drive range is moved to at ``amp_rate_per_s`` of the start-up half range
+per second, so the channel requests never step.
 """
 from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import Any
 
 from firmware_py.config.mfc import MfcConfig
 from firmware_py.lifecycle import Lifecycle
 from firmware_py.models.mfc_drive import DriveCommand, DriveGenerator, DriveLimits, bimorph_volts
+from firmware_py.tasks.live import Kind, live_changes
 from firmware_py.topics import Topics
 
 log = logging.getLogger(__name__)
+
+COMMAND_FIELDS = ("a1", "a2", "f1_hz", "f2_hz", "omega_deg")
+#: what [mfc] may change while running (see firmware_py.tasks.live)
+LIVE: dict[str, Kind] = {**dict.fromkeys(COMMAND_FIELDS, "free"), "max_freq_hz": "ceiling",
+                         "amp_rate_per_s": "ceiling", "freq_rate_hz_per_s": "ceiling",
+                         "phase_rate_deg_per_s": "ceiling", "drive_min_volts": "floor", "drive_max_volts": "ceiling"}
 
 
 @dataclass(frozen=True, slots=True)
@@ -45,12 +60,12 @@ class MfcDriveTask:
     def __init__(self, topics: Topics, lifecycle: Lifecycle, cfg: MfcConfig) -> None:
         self.topics = topics
         self.lifecycle = lifecycle
-        self.cfg = cfg
-        limits = DriveLimits(max_freq_hz=cfg.max_freq_hz, amp_rate_per_s=cfg.amp_rate_per_s,
-                             freq_rate_hz_per_s=cfg.freq_rate_hz_per_s, phase_rate_deg_per_s=cfg.phase_rate_deg_per_s)
-        self.generator = DriveGenerator(DriveCommand(cfg.a1, cfg.a2, cfg.f1_hz, cfg.f2_hz, cfg.omega_deg), limits)
+        self.startup = self.cfg = cfg
+        self.generator = DriveGenerator(DriveCommand(cfg.a1, cfg.a2, cfg.f1_hz, cfg.f2_hz, cfg.omega_deg), _limits(cfg))
         self._last_ns: int | None = None
         self.commands = 0
+        self.reconfigured = 0
+        self.drive_volts = (cfg.drive_min_volts, cfg.drive_max_volts)  # in effect (moving to cfg's after a change)
 
     def set_command(self, *, a1: float | None = None, a2: float | None = None, f1_hz: float | None = None,
                     f2_hz: float | None = None, omega_deg: float | None = None) -> DriveCommand:
@@ -60,6 +75,25 @@ class MfcDriveTask:
         log.info("mfc command: A1 %.3f A2 %.3f f1 %.3f Hz f2 %.3f Hz omega %.1f deg",
                  cmd.a1, cmd.a2, cmd.f1_hz, cmd.f2_hz, cmd.omega_deg)
         return cmd
+
+    def reconfigure(self, section: str, value: Any) -> bool:
+        """Take a new ``[mfc]``; False for another section. Raises LiveChangeRefused (nothing
+        changed) for a cap, a rate or a drive range beyond the start-up one."""
+        if section != "mfc":
+            return False
+        changed = live_changes("mfc", self.startup, self.cfg, value, LIVE)
+        self.cfg = value
+        if not changed:
+            return True
+        self.reconfigured += 1
+        log.info("mfc: %s", ", ".join(f"{k} = {v:g}" for k, v in changed.items()))
+        if set(changed) - set(COMMAND_FIELDS):
+            self.generator.limits = _limits(value)
+            self.generator.set_command()  # the running command inside a lowered cap
+        cmd = {k: v for k, v in changed.items() if k in COMMAND_FIELDS}
+        if cmd:
+            self.set_command(**cmd)
+        return True
 
     @property
     def command(self) -> DriveCommand:
@@ -71,9 +105,24 @@ class MfcDriveTask:
         active = self.lifecycle.active
         s = self.generator.step(dt_s)
         x1, x2 = (s.x1, s.x2) if active else (0.0, 0.0)
-        volts = bimorph_volts(x1, x2, self.cfg.drive_min_volts, self.cfg.drive_max_volts)
+        goal = (self.cfg.drive_min_volts, self.cfg.drive_max_volts)
+        if self.drive_volts != goal:
+            st = self.startup
+            step = 0.5 * (st.drive_max_volts - st.drive_min_volts) * self.cfg.amp_rate_per_s * dt_s
+            self.drive_volts = (_toward(self.drive_volts[0], goal[0], step), _toward(self.drive_volts[1], goal[1], step))
+        volts = bimorph_volts(x1, x2, *self.drive_volts)
         a = s.applied
         self.topics.publish("mfc.drive", MfcDrive(x1, x2, a.a1, a.a2, a.f1_hz, a.f2_hz, a.omega_deg, volts, active), now_ns)
 
     def counters(self) -> dict[str, int]:
-        return {"commands": self.commands, "clamped": self.generator.clamped, "rejected": self.generator.rejected}
+        return {"commands": self.commands, "clamped": self.generator.clamped, "rejected": self.generator.rejected,
+                "reconfigured": self.reconfigured}
+
+
+def _limits(cfg: MfcConfig) -> DriveLimits:
+    return DriveLimits(max_freq_hz=cfg.max_freq_hz, amp_rate_per_s=cfg.amp_rate_per_s,
+                       freq_rate_hz_per_s=cfg.freq_rate_hz_per_s, phase_rate_deg_per_s=cfg.phase_rate_deg_per_s)
+
+
+def _toward(v: float, goal: float, step: float) -> float:
+    return goal if abs(goal - v) <= step else v + (step if goal > v else -step)

@@ -17,6 +17,12 @@ watchdog then turns the motor off (fault ``motor-watchdog``, degrade) until
 fresh setpoints return. Safe stop: motor off, resent every period until the
 motor acknowledges it; ``is_safe()`` is that acknowledgement. A silent motor,
 a fault code or a bus error ask for a safe stop.
+
+:meth:`MotorTask.reconfigure` takes a new ``[motor]`` while running (MAVLink PARAM_SET):
+the bounds may only be narrowed inside the start-up ones, the speed and power limits,
+the watchdog and the setpoint timeout only lowered; they apply from the next command
+(a target beyond a narrowed bound is clamped, and the motor's speed-limited position
+loop takes it there: no step). The id, gearing, encoder and reply timing are fixed.
 """
 from __future__ import annotations
 
@@ -31,6 +37,7 @@ from drivers.htmotor.protocol import RUN_STATES
 from drivers.htmotor.state import MotorError
 from firmware_py.profiles.common import BuildContext, Parts, task
 from firmware_py.supervisor import Action
+from firmware_py.tasks.live import Kind, LiveChangeRefused, live_changes
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +49,11 @@ FAULTS: dict[str, tuple[str, Action]] = {
     "watchdog": ("motor-watchdog", "degrade"),
 }
 _STATE_NAMES = dict(RUN_STATES)
+#: what [motor] may change while running (see firmware_py.tasks.live)
+LIVE: dict[str, Kind] = {"min_angle_deg": "floor", "max_angle_deg": "ceiling", "max_speed_rpm": "ceiling",
+                         "max_power": "ceiling", "watchdog_ms": "ceiling", "setpoint_timeout_ms": "ceiling",
+                         "status_period_ms": "free"}
+FIXED_WHY = "the motor's id, gearing, encoder and reply timing are set at start-up"
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,9 +77,10 @@ class MotorTask:
 
     def __init__(self, ctx: BuildContext, cfg: MotorConfig, port: str = "motor", topic: str = "ik.setpoint") -> None:
         self.ctx = ctx
-        self.cfg = cfg
+        self.startup = self.cfg = cfg
         self.topic = topic
         self.driver = HtMotor(ctx.ports.can(port), cfg, clock=ctx.ports.clock)
+        self.reconfigured = 0
         self.target_deg: float | None = None
         self._stop_epoch: int | None = None  # lifecycle.activations when a safe stop began
         self._next_status_ns: int | None = None
@@ -102,6 +115,22 @@ class MotorTask:
             log.debug("motor: %s", exc)  # the driver keeps it as a fault, reported below
         self._sync_faults()
         self._publish(now_ns)
+
+    def reconfigure(self, section: str, value: Any) -> bool:
+        """Take a new ``[motor]``; False for another section. Raises LiveChangeRefused (nothing
+        changed) for a fixed field or a limit beyond the start-up one."""
+        if section != "motor":
+            return False
+        changed = live_changes("motor", self.startup, self.cfg, value, LIVE, FIXED_WHY)
+        if changed:
+            try:
+                self.driver.update_limits(value)
+            except MotorError as exc:
+                raise LiveChangeRefused(str(exc), "cannot change while running") from exc
+            self.reconfigured += 1
+            log.info("motor: %s", ", ".join(f"{k} = {v:g}" for k, v in changed.items()))
+        self.cfg = value
+        return True
 
     def _command(self, now_ns: int) -> None:
         s = self.ctx.topics.get(self.topic)
@@ -175,7 +204,8 @@ class MotorTask:
     def counters(self) -> dict[str, Any]:
         c = self.driver.counters()
         c.pop("faults", None)
-        return {**c, "stale_setpoints": self.stale_setpoints, "bad_setpoints": self.bad_setpoints}
+        return {**c, "stale_setpoints": self.stale_setpoints, "bad_setpoints": self.bad_setpoints,
+                "reconfigured": self.reconfigured}
 
 
 def install(ctx: BuildContext, parts: Parts) -> MotorTask:

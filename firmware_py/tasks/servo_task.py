@@ -13,6 +13,13 @@ the servo (tracking at its nominal speed) has reached neutral and
 neutral pulse is kept: a known position and torque, the RC fail-safe most
 servos expect. With ``"neutral-disable"`` the pulses then stop and the servo
 goes limp. A PWM servo has no feedback, so "at neutral" is the model's estimate.
+
+:meth:`ServoTask.reconfigure` takes a new ``[servo]`` while running (MAVLink PARAM_SET):
+the travel (``min_angle_deg``, ``max_angle_deg``) may only be narrowed inside the
+start-up one and the stale-setpoint time only shortened; a narrowed travel takes effect
+without a step, at ``stop_rate_deg_per_s`` where the command is held at it
+(:class:`~firmware_py.tasks.live.RampedRange`). The pulse calibration, the frame, the
+mounting and the safe-stop settings are fixed while running.
 """
 from __future__ import annotations
 
@@ -23,8 +30,13 @@ from typing import Any
 
 from drivers.servo_hs7940 import ServoCommandError, ServoConfig, ServoEncoder
 from firmware_py.profiles.common import BuildContext, Parts, task
+from firmware_py.tasks.live import Kind, RampedRange, live_changes
 
 log = logging.getLogger(__name__)
+
+#: what [servo] may change while running (see firmware_py.tasks.live)
+LIVE: dict[str, Kind] = {"min_angle_deg": "floor", "max_angle_deg": "ceiling", "stale_setpoint_ms": "ceiling"}
+FIXED_WHY = "the pulse calibration, frame, mounting, speed model and safe stop are set at start-up"
 
 
 @dataclass(frozen=True, slots=True)
@@ -42,10 +54,13 @@ class ServoTask:
 
     def __init__(self, ctx: BuildContext, cfg: ServoConfig, port: str = "servo", topic: str = "ik.setpoint") -> None:
         self.ctx = ctx
-        self.cfg = cfg
+        self.startup = self.cfg = cfg
         self.topic = topic
         self.port = ctx.ports.pwm(port)
         self.encoder = ServoEncoder(cfg)
+        self._travel: RampedRange | None = None  # while a new travel takes effect
+        self._applied_deg: float | None = None  # the angle last encoded (after the clamp)
+        self.reconfigured = 0
         self.command_deg = 0.0
         self.estimate_deg = 0.0
         self._started = False
@@ -72,10 +87,13 @@ class ServoTask:
             self._run_stop(now_ns, dt_s)
         else:
             self.command_deg = self._setpoint(now_ns)
+        if self._travel is not None:
+            self._ramp_travel(dt_s)
         try:
             pulse = self.encoder.encode(self.command_deg)
         except ServoCommandError:  # cannot happen (setpoints are checked), but never write garbage
             pulse = self.encoder.encode(self.estimate_deg)
+        self._applied_deg = pulse.angle_deg_applied
         # where the servo is, modelled: it tracks the pulse at its nominal speed
         step = self.cfg.speed_deg_per_s * dt_s
         d = pulse.angle_deg_applied - self.estimate_deg
@@ -116,8 +134,32 @@ class ServoTask:
             self.ctx.supervisor.clear("servo-setpoint-invalid")
         return float(g)  # the encoder clamps it to the travel (and counts)
 
+    def reconfigure(self, section: str, value: Any) -> bool:
+        """Take a new ``[servo]``; False for another section. Raises LiveChangeRefused (nothing
+        changed) for a fixed field or a travel or timeout beyond the start-up one."""
+        if section != "servo":
+            return False
+        changed = live_changes("servo", self.startup, self.cfg, value, LIVE, FIXED_WHY)
+        self.cfg = value
+        if changed:
+            self.reconfigured += 1
+            travel = self._travel or RampedRange(*self.encoder.travel)
+            travel.retarget(value.min_angle_deg, value.max_angle_deg)
+            self._travel = travel
+            log.info("servo: %s", ", ".join(f"{k} = {v:g}" for k, v in changed.items()))
+        return True
+
+    def _ramp_travel(self, dt_s: float) -> None:
+        t = self._travel
+        assert t is not None
+        t.advance(self._applied_deg, self.cfg.stop_rate_deg_per_s * dt_s)
+        self.encoder.travel = (t.lo, t.hi)
+        if t.settled:
+            self._travel = None
+
     def _run_stop(self, now_ns: int, dt_s: float) -> None:
-        applied = min(max(self.command_deg, self.cfg.min_angle_deg), self.cfg.max_angle_deg)
+        lo, hi = self.encoder.travel
+        applied = min(max(self.command_deg, lo), hi)
         step = self.cfg.stop_rate_deg_per_s * dt_s
         self.command_deg = 0.0 if abs(applied) <= step else applied - math.copysign(step, applied)
         if self.command_deg == 0.0 and self.estimate_deg == 0.0:
@@ -178,7 +220,8 @@ class ServoTask:
     # ---- Reporter ----------------------------------------------------------------
     def counters(self) -> dict[str, int]:
         return {"clamped": self.encoder.clamped, "refused": self.encoder.refused, "bad_setpoints": self.bad_setpoints,
-                "stale_setpoints": self.stale_setpoints, "write_errors": self.write_errors}
+                "stale_setpoints": self.stale_setpoints, "write_errors": self.write_errors,
+                "reconfigured": self.reconfigured}
 
 
 def install(ctx: BuildContext, parts: Parts) -> ServoTask:

@@ -1,0 +1,110 @@
+"""Live reconfiguration: which fields of a task's section may change while running, and how.
+
+A task that owns a configuration section implements ``reconfigure(section, value)``
+(:class:`firmware_py.link.params.Reconfigurable`, the MAVLink PARAM_SET path). It asks
+:func:`live_changes` which fields changed and whether each may; every field has a kind:
+
+* ``"free"``: any value its validation allows;
+* ``"floor"``: the lower end of a range: it may rise, never below its start-up value;
+* ``"ceiling"``: the upper end of a range, a rate or a timeout: it may fall, never above
+  its start-up value;
+* not listed: fixed while running (hardware identity, calibration, timing): refused.
+
+So at run time a limit can only be narrowed inside the configured (start-up) one. The new
+section is first checked as the TOML loader checks it (:func:`firmware_py.config.schema.
+check_section`; its ``__post_init__`` ran when it was built). :class:`RampedRange` moves a
+clamping range to a new one without a step in the clamped signal.
+"""
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any, Literal
+
+from firmware_py.config.schema import ConfigError, check_section
+
+Kind = Literal["free", "floor", "ceiling"]
+FIXED = "cannot change while running"
+
+
+class LiveChangeRefused(ValueError):
+    """A new section value a running task does not take; ``short`` fits a STATUSTEXT after the name."""
+
+    def __init__(self, message: str, short: str) -> None:
+        super().__init__(message)
+        self.short = short
+
+
+def live_changes(section: str, startup: Any, current: Any, new: Any, kinds: Mapping[str, Kind],
+                 fixed_why: Mapping[str, str] | str = "it is fixed at start-up") -> dict[str, Any]:
+    """The fields of ``new`` that differ from ``current`` (name -> new value), if all may change.
+
+    Raises :class:`LiveChangeRefused` (nothing is to be changed) for an invalid section,
+    a fixed field, or a limit widened beyond ``startup``.
+    """
+    if type(new) is not type(current):
+        raise LiveChangeRefused(f"[{section}] must be a {type(current).__name__}, got {type(new).__name__}",
+                                "wrong section type")
+    try:
+        check_section(new, section)
+    except ConfigError as exc:
+        raise LiveChangeRefused(str(exc), f"not allowed: {exc.allowed}") from exc
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(new):
+        old, v = getattr(current, f.name), getattr(new, f.name)
+        if old == v:
+            continue
+        key = f"{section}.{f.name}"
+        kind = kinds.get(f.name)
+        if kind is None:
+            why = fixed_why if isinstance(fixed_why, str) else fixed_why.get(f.name, "it is fixed at start-up")
+            raise LiveChangeRefused(f"{key} {FIXED} ({why}); set it in the configuration and restart", FIXED)
+        start = getattr(startup, f.name)
+        if kind == "floor" and v < start:
+            raise LiveChangeRefused(
+                f"{key} = {v:g} is below its start-up value {start:g}: while running a limit may only be "
+                f"narrowed; widen it in the configuration and restart", f"< start-up {start:g}: raise only")
+        if kind == "ceiling" and v > start:
+            raise LiveChangeRefused(
+                f"{key} = {v:g} is above its start-up value {start:g}: while running a limit may only be "
+                f"narrowed; raise it in the configuration and restart", f"> start-up {start:g}: lower only")
+        out[f.name] = v
+    return out
+
+
+class RampedRange:
+    """The ``[lo, hi]`` in effect, moving to a new goal so that the clamped signal never steps.
+
+    Narrowing: a bound above (below) the signal comes straight down (up) to it; a bound the
+    signal is held at moves at most ``max_step`` a tick (the rate times the period). Widening:
+    a bound the signal is held at moves out at ``max_step`` a tick, any other goes at once.
+    """
+
+    __slots__ = ("lo", "hi", "goal_lo", "goal_hi")
+
+    def __init__(self, lo: float, hi: float) -> None:
+        self.lo, self.hi = lo, hi
+        self.goal_lo, self.goal_hi = lo, hi
+
+    @property
+    def settled(self) -> bool:
+        return self.lo == self.goal_lo and self.hi == self.goal_hi
+
+    def retarget(self, lo: float, hi: float) -> None:
+        self.goal_lo, self.goal_hi = lo, hi
+
+    def advance(self, last: float | None, max_step: float) -> None:
+        """One tick; ``last`` is the signal as last clamped (None before the first: go at once)."""
+        self.hi = _upper(self.hi, self.goal_hi, last, max_step)
+        self.lo = -_upper(-self.lo, -self.goal_lo, None if last is None else -last, max_step)
+
+    def clamp(self, x: float) -> float:
+        return self.lo if x < self.lo else self.hi if x > self.hi else x
+
+
+def _upper(cur: float, goal: float, last: float | None, step: float) -> float:
+    if cur == goal or last is None:
+        return goal
+    if goal < cur:
+        return max(goal, min(cur - step, last))
+    return min(goal, cur + step) if last >= cur else goal
