@@ -55,6 +55,9 @@ class HtMotorEmulator:
         self.acting = True
         self.extra_delay_ns = 0
         self.counts = {"requests": 0, "replies": 0, "ignored": 0, "bad_frames": 0, "refused": 0}
+        # commands answered with the status layout (voltage first), the others with their own
+        self._status_replies = frozenset(c.name for c in codec.protocol.commands
+                                         if c.reply and c.reply[0].name == "voltage_v")
 
     @classmethod
     def for_world(cls, world: Any) -> HtMotorEmulator:
@@ -173,8 +176,7 @@ class HtMotorEmulator:
 
     def _reply_values(self, command: str) -> dict[str, Any]:
         pl = self.plant
-        layout = self.codec.protocol.command(command).reply
-        if layout and layout[0].name == "voltage_v":
+        if command in self._status_replies:
             return {"voltage_v": self.params.supply_v, "current_a": min(pl.current_a, 7.65),
                     "temperature_c": max(0.0, min(pl.temperature_c, 102.0)), "fault_code": pl.fault_code,
                     "run_state": 5 if pl.fault_code else _RUN_STATE[pl.mode]}

@@ -108,10 +108,57 @@ class MotorPlant:
         self._carry_s += dt_s
         n = int(self._carry_s / self._dt + 1e-9)
         self._carry_s -= n * self._dt
-        for _ in range(n):
-            self._substep(self._dt)
         if n:
+            self._substeps(n, self._dt)
             self._heat(n * self._dt)
+
+    def _substeps(self, n: int, dt: float) -> None:
+        """``n`` calls of :meth:`_substep` in one loop on local variables.
+
+        The same arithmetic bit for bit: ``min``/``max`` are written out as the
+        comparisons they make, in their order (``min`` keeps the first of equal or
+        unordered values, as here).
+        """
+        p = self.p
+        a = p.max_accel_dps2
+        mode = self.mode
+        pos, vel, acc = self.pos_deg, self.vel_dps, self.accel_dps2
+        if mode == "position":
+            target = self.target_deg
+            cap = min(self.loop_speed_dps, p.max_speed_rpm * 6.0)
+            two_a = 2.0 * a
+            lo, hi = -a * dt, a * dt
+            sqrt, copysign = math.sqrt, math.copysign
+            for _ in range(n):
+                e = target - pos
+                ae = abs(e)
+                v = cap
+                r = sqrt(two_a * ae)
+                if r < v:
+                    v = r
+                r = ae / dt
+                if r < v:
+                    v = r
+                d = copysign(v, e) - vel
+                m = d if d < hi else hi
+                dv = m if m > lo else lo
+                acc = dv / dt
+                vel += dv
+                pos += vel * dt
+        else:
+            if mode in ("speed", "power"):
+                v_des = self.speed_cmd_dps
+            else:
+                v_des, a = 0.0, p.freewheel_decel_dps2
+            lo, hi = -a * dt, a * dt
+            for _ in range(n):
+                d = v_des - vel
+                m = d if d < hi else hi
+                dv = m if m > lo else lo
+                acc = dv / dt
+                vel += dv
+                pos += vel * dt
+        self.pos_deg, self.vel_dps, self.accel_dps2 = pos, vel, acc
 
     def _substep(self, dt: float) -> None:
         p = self.p

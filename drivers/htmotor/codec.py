@@ -39,12 +39,17 @@ class Decoded:
 
 
 class _Layout:
-    __slots__ = ("fields", "struct", "names")
+    """A frame layout, with what encoding and decoding need per field worked out once."""
+
+    __slots__ = ("fields", "struct", "names", "name_set", "ranges", "scales")
 
     def __init__(self, fields: tuple[Field, ...], byte_order: str) -> None:
         self.fields = fields
         self.struct = struct.Struct(byte_order + "".join(f.fmt for f in fields))
         self.names = tuple(f.name for f in fields)
+        self.name_set = frozenset(self.names)
+        self.ranges = tuple(f.raw_range for f in fields)
+        self.scales = tuple((f.name, None if f.integer else f.scale) for f in fields)
 
 
 class Codec:
@@ -69,12 +74,10 @@ class Codec:
 
     def _encode(self, c: Command, layout: _Layout, motor_id: int, values: Mapping[str, Value], what: str) -> Frame:
         self._check_motor_id(motor_id)
-        unknown = set(values) - set(layout.names)
-        missing = [n for n in layout.names if n not in values]
-        if unknown or missing:
+        if values.keys() != layout.name_set:  # a value unknown to the layout, or one missing
             want = ", ".join(layout.names) or "no values"
             raise CodecError(f"{c.name} {what} takes {want}; got {', '.join(sorted(values)) or 'none'}")
-        raws = [_to_raw(c.name, f, values[f.name]) for f in layout.fields]
+        raws = [_to_raw(c.name, f, values[f.name], r) for f, r in zip(layout.fields, layout.ranges)]
         return Frame(self.protocol.arbitration_id(c.code, motor_id), layout.struct.pack(*raws))
 
     def _check_motor_id(self, motor_id: int) -> None:
@@ -106,12 +109,12 @@ class Codec:
         if len(data) < n:
             raise CodecError(f"{c.name} {what} (id 0x{arbitration_id:03X}) needs {n} data bytes, got {len(data)}")
         raws = layout.struct.unpack_from(bytes(data), 0)  # extra padding bytes are ignored
-        values = {f.name: (r if f.integer else r * f.scale) for f, r in zip(layout.fields, raws)}
+        values = {name: (r if scale is None else r * scale) for (name, scale), r in zip(layout.scales, raws)}
         return Decoded(c.name, c.code, motor_id, values)
 
 
-def _to_raw(command: str, f: Field, value: Value) -> int:
-    lo, hi = f.raw_range
+def _to_raw(command: str, f: Field, value: Value, raw_range: tuple[int, int] | None = None) -> int:
+    lo, hi = f.raw_range if raw_range is None else raw_range
     unit = f" {f.unit}" if f.unit else ""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise CodecError(f"{command}.{f.name} = {value!r} is not a number")

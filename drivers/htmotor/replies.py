@@ -26,10 +26,12 @@ class ReplyTracker:
         self.late = 0
         self.last_reply_ns: int | None = None
         self._pending: dict[int, deque[int]] = {c: deque() for c in codes}
+        self._waiting = 0  # requests in all the queues together
         self._unanswered_since: int | None = None  # the first request sent after the last reply
 
     def sent(self, code: int, now_ns: int) -> None:
         self._pending[code].append(now_ns)
+        self._waiting += 1
         if self._unanswered_since is None:
             self._unanswered_since = now_ns
 
@@ -41,17 +43,21 @@ class ReplyTracker:
         tx = None
         if q:
             tx = q.popleft()
+            self._waiting -= 1
             self.latency.add(now_ns - tx)
         else:
             self.late += 1
-        self._unanswered_since = now_ns if any(self._pending.values()) else None
+        self._unanswered_since = now_ns if self._waiting else None
         return tx
 
     def expire(self, now_ns: int) -> None:
+        if not self._waiting:
+            return
         limit = now_ns - self.reply_timeout_ns
         for q in self._pending.values():
             while q and q[0] < limit:
                 q.popleft()
+                self._waiting -= 1
                 self.lost += 1
 
     def silent_for_ns(self, now_ns: int) -> int | None:
