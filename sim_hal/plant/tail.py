@@ -42,8 +42,10 @@ class TailPlantConfig:
     r_mm: float = field(default=40.0, metadata={"min": 1.0, "max": 500.0, "unit": "mm", "doc": "traction-disc radius"})
     eps_rad: float = field(default=0.1232, metadata={"min": 0.0, "max": 1.5, "unit": "rad", "doc": "yaw tendon slant"})
     delta_rad: float = field(default=0.1512, metadata={"min": 0.0, "max": 1.5, "unit": "rad", "doc": "pitch tendon slant"})
-    a_mm: float = field(default=40.9421, metadata={"min": 1.0, "max": 500.0, "unit": "mm", "doc": "pitch tendon offset (true value)"})
-    b_mm: float = field(default=46.3431, metadata={"min": 1.0, "max": 500.0, "unit": "mm", "doc": "yaw tendon offset (true value)"})
+    # The simulated tail is deliberately NOT the firmware's nominal model (Table II:
+    # a = 40.9421, b = 46.3431): 'caudal identify' has something to find, as on the robot.
+    a_mm: float = field(default=42.6, metadata={"min": 1.0, "max": 500.0, "unit": "mm", "doc": "pitch tendon offset (true value; the firmware's nominal is 40.9421)"})
+    b_mm: float = field(default=44.9, metadata={"min": 1.0, "max": 500.0, "unit": "mm", "doc": "yaw tendon offset (true value; the firmware's nominal is 46.3431)"})
     joint_natural_hz: float = field(default=1.5, metadata={"min": 0.05, "max": 50.0, "unit": "Hz", "doc": "passive joint natural frequency"})
     joint_damping: float = field(default=0.4, metadata={"min": 0.0, "max": 5.0, "doc": "passive joint damping ratio"})
     step_ms: float = field(default=0.5, metadata={"min": 0.01, "max": 5.0, "unit": "ms", "doc": "longest integration sub-step"})
