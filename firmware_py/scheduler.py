@@ -185,7 +185,7 @@ class Scheduler:
             if realtime:
                 st.late_us.add((self.clock.now_ns() - deadline) / 1e3)
             else:
-                st.late_us.add(0.0)
+                st.late_us.add_zero()
             try:
                 e.spec.run(deadline)
             except Exception as exc:  # noqa: BLE001 - a task's crash is a fault, not the loop's end

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import math
 
+_log = math.log
+
 
 class LogHistogram:
     """Counts of non-negative values in log-spaced bins (about 3 % wide).
@@ -11,13 +13,14 @@ class LogHistogram:
     within one bin. Values below ``lo`` share the first bin; above ``hi`` the last.
     """
 
-    __slots__ = ("_lo", "_k", "_counts", "count", "total", "max", "min")
+    __slots__ = ("_lo", "_k", "_counts", "_last", "count", "total", "max", "min")
 
     def __init__(self, lo: float = 0.1, hi: float = 1e7, bins_per_decade: int = 80) -> None:
         self._lo = lo
         self._k = bins_per_decade / math.log(10.0)
         n = int(math.ceil(math.log(hi / lo) * self._k)) + 2
         self._counts = [0] * n
+        self._last = n - 1
         self.count = 0
         self.total = 0.0
         self.max = 0.0
@@ -31,12 +34,17 @@ class LogHistogram:
         if value < self.min:
             self.min = value
         if value <= self._lo:
-            i = 0
-        else:
-            i = int(math.log(value / self._lo) * self._k) + 1
-            if i >= len(self._counts):
-                i = len(self._counts) - 1
-        self._counts[i] += 1
+            self._counts[0] += 1
+            return
+        i = int(_log(value / self._lo) * self._k) + 1
+        self._counts[i if i < self._last else self._last] += 1
+
+    def add_zero(self) -> None:
+        """``add(0.0)``, faster (a lockstep tick is never late)."""
+        self.count += 1
+        if self.min > 0.0:
+            self.min = 0.0
+        self._counts[0] += 1
 
     def quantile(self, q: float) -> float:
         """The q-quantile (0..1); 0.0 with no samples."""
