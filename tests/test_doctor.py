@@ -11,12 +11,12 @@ import threading
 import time
 from pathlib import Path
 
-import can
 import pytest
 
 from drivers.jy901.samples import Acceleration, Angles, encode
 from hal.config import AdcPortConfig, CanPortConfig, PwmPortConfig, SerialPortConfig
 from sim_hal.serial_pipe import PtyPair
+from sim_hal.serve.socketcan import socketcan_up
 from tools.doctor.can_check import LinkInfo, link_checks, parse_ip_link
 from tools.doctor.serial_check import check_serial
 from tools.doctor.sysfs_check import check_adc, check_pwm
@@ -24,12 +24,6 @@ from tools.doctor.sysfs_check import check_adc, check_pwm
 FRAMES = encode(Angles(10.0, -5.0, 30.0, 0)) + encode(Acceleration(0.0, 0.0, 1.0, 25.0))
 
 
-def _vcan_up() -> bool:
-    try:
-        can.Bus(interface="socketcan", channel="vcan0").shutdown()
-    except (OSError, can.CanError):
-        return False
-    return True
 
 
 # ---- PWM and ADC on a sysfs-like tree -----------------------------------------------------
@@ -216,7 +210,7 @@ def test_doctor_cli_refuses_an_invalid_configuration(tmp_path: Path, caudal: lis
 
 
 @pytest.mark.vcan
-@pytest.mark.skipif(not _vcan_up(), reason="needs SocketCAN vcan0 (run under .ci/vcan-vm.sh)")
+@pytest.mark.skipif(not socketcan_up(), reason="needs SocketCAN vcan0 (run under .ci/vcan-vm.sh)")
 def test_doctor_vcan_against_a_running_sim_passes(tmp_path: Path, caudal: list[str]) -> None:
     d = tmp_path / "sim"
     sim = subprocess.Popen([*caudal, "sim", "--dir", str(d)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

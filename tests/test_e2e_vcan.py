@@ -38,6 +38,7 @@ import pytest
 
 from drivers.jy901.parser import Jy901Parser
 from drivers.jy901.samples import Angles
+from sim_hal.serve.socketcan import socketcan_up
 from sim_hal.serve.tap import read_tap
 
 CHANNEL = "vcan0"
@@ -54,16 +55,9 @@ MOTION = {0x51, 0x52, 0x53, 0x54, 0x55, 0x56}
 MOTOR_OFF = 0x50
 
 
-def vcan_up(channel: str = CHANNEL) -> bool:
-    try:
-        bus = can.Bus(interface="socketcan", channel=channel)
-    except (OSError, can.CanError, ImportError):
-        return False
-    bus.shutdown()
-    return True
 
 
-pytestmark = [pytest.mark.vcan, pytest.mark.skipif(not vcan_up(), reason=(
+pytestmark = [pytest.mark.vcan, pytest.mark.skipif(not socketcan_up(CHANNEL), reason=(
     f"needs SocketCAN {CHANNEL}: sudo ip link add dev {CHANNEL} type vcan && sudo ip link set up {CHANNEL}, "
     "or run under .ci/vcan-vm.sh (a User-Mode Linux guest with vcan)"))]
 

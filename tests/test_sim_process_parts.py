@@ -2,8 +2,10 @@
 from __future__ import annotations
 
 import os
+import select
 import struct
 import termios
+import time
 from pathlib import Path
 
 import pytest
@@ -84,13 +86,15 @@ def test_pty_bridge_follows_the_hosts_baud_and_drops_what_nobody_reads(tmp_path:
             assert port.read(100) == b"U" * 100
             port.write(b"\xff\xaa\x69\x88\xb5")
             port.flush()
-            import select
             select.select([bridge.fileno()], [], [], 1.0)
             bridge.pump_in()
             assert dev.read(5) == b"\xff\xaa\x69\x88\xb5"
         dev.write(b"x" * 1000)  # nobody reads now
         bridge.pump_out()
-        bridge.housekeeping()
+        end = time.monotonic() + 2.0
+        while bridge.overruns == 0 and time.monotonic() < end:  # the kernel moves pty bytes in its own time
+            time.sleep(0.01)
+            bridge.housekeeping()
         assert bridge.overruns == 1
     finally:
         bridge.close()

@@ -15,17 +15,12 @@ import serial
 from drivers.htmotor.codec import HT_CODEC
 from drivers.jy901.parser import Jy901Parser
 from sim_hal.serve import DEFAULT_DIR
+from sim_hal.serve.socketcan import socketcan_up
 
 
-def _vcan_up() -> bool:
-    try:
-        can.Bus(interface="socketcan", channel="vcan0").shutdown()
-    except (OSError, can.CanError):
-        return False
-    return True
 
 
-pytestmark = [pytest.mark.vcan, pytest.mark.skipif(not _vcan_up(), reason=(
+pytestmark = [pytest.mark.vcan, pytest.mark.skipif(not socketcan_up(), reason=(
     "needs SocketCAN vcan0: sudo ip link add dev vcan0 type vcan && sudo ip link set up vcan0, "
     "or run under .ci/vcan-vm.sh"))]
 

@@ -134,6 +134,7 @@ class SimServer:
         if sysfs.exists():
             shutil.rmtree(sysfs)  # a previous sim's tree (we hold the lock: it is not running)
         self.tree = SysfsTree(sysfs, pwms, adcs)
+        self._tick(time.monotonic_ns())  # the plants' first outputs are in the files before anyone can look
         table = firmware_table(self.config, ports.names("can"), self.opts.can_interface, self.opts.can_channel,
                                links, self.tree.pwm_locations, self.tree.adc_locations)
         write_config(self.config_path, table, f"written by caudal sim (pid {os.getpid()}) for the firmware:\n"
