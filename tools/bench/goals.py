@@ -44,20 +44,18 @@ def check(name: str, what: str, value: float | None, limit: float | None, sense:
         factor = (limit / value) if value > 0 else None
     else:
         factor = (value / limit) if limit > 0 else None
-    if ok and extra_ok:
-        spare = abs(margin)
-        note = f"met: {_fmt(value, unit)} {sense} {_fmt(limit, unit)} ({_fmt(spare, unit)} to spare"
+    if ok:
+        note = f"{_fmt(value, unit)} {sense} {_fmt(limit, unit)} ({_fmt(abs(margin), unit)} to spare"
         note += f", {factor:.2f}x the goal)" if factor is not None else ")"
-    elif not ok:
-        short = abs(margin)
+    else:
         word = "over" if sense == "<=" else "short of"
-        note = f"MISSED by {_fmt(short, unit)}: {_fmt(value, unit)} is {word} {_fmt(limit, unit)}"
+        note = f"by {_fmt(abs(margin), unit)}: {_fmt(value, unit)} is {word} {_fmt(limit, unit)}"
         if factor is not None and factor > 0:
             note += f" (needs {1 / factor:.2f}x {'less' if sense == '<=' else 'more'})"
+    if ok and not extra_ok:
+        note = f"MISSED: {extra_note} (the figure itself is met: {_fmt(value, unit)} {sense} {_fmt(limit, unit)})"
     else:
-        note = f"MISSED: {extra_note}"
-    if extra_note and ok and extra_ok:
-        note += f"; {extra_note}"
+        note = ("met: " if ok else "MISSED ") + note + (f"; {extra_note}" if extra_note else "")
     return GoalResult(name, what, round(value, 4), round(limit, 4), sense, unit, ok and extra_ok,
                       round(margin, 4), None if factor is None else round(factor, 3), note)
 
