@@ -140,3 +140,46 @@ def speed(profile: str, seconds: float, repeats: int, progress: Progress | None 
             "wall_us_per_tick": round(statistics.median(r["wall_s"] for r in runs) / ticks * 1e6, 1),
             "cpu_us_per_tick": round(statistics.median(r["cpu_s"] for r in runs) / ticks * 1e6, 1),
             "runs": runs}
+
+
+def breakdown(profile: str, seconds: float) -> dict[str, Any]:
+    """Where a tick's CPU time goes: each simulated device (its ``step`` timed with the thread CPU clock)
+    and each task (the scheduler's own run-time p50 x runs per tick). A run of its own: the timing
+    wrappers around the devices would add to the other figures."""
+    cfg = load_config(None, profile=profile)
+    session = open_session(cfg, hal="sim")
+    fw, world = session.firmware, session.world
+    assert world is not None
+    tt = time.thread_time_ns
+    spent: dict[str, int] = {}
+
+    def timed(name: str, step: Callable[[int], None]) -> Callable[[int], None]:
+        def run(now_ns: int) -> None:
+            t = tt()
+            step(now_ns)
+            spent[name] += tt() - t
+        return run
+
+    try:
+        fw.run(WARMUP_S)
+        for d in world.devices:
+            spent[d.name] = 0
+            d.step = timed(d.name, d.step)  # type: ignore[method-assign]
+        t0 = fw.scheduler.tick
+        c0 = tt()
+        fw.run(seconds)
+        total_ns = tt() - c0
+        ticks = fw.scheduler.tick - t0
+        tasks = fw.summary()["tasks"]
+    finally:
+        session.close()
+    devices = {n: round(ns / ticks / 1e3, 2) for n, ns in spent.items()}
+    # the tasks' figures count from the start of the run (warm-up included): runs per tick of the whole run
+    all_ticks = ticks + round(WARMUP_S * cfg.scheduler.base_tick_hz)
+    per_task = {n: round(t["run_us_p50"] * t["runs"] / all_ticks, 2) for n, t in tasks.items()}
+    total = total_ns / ticks / 1e3
+    return {"profile": profile, "ticks": ticks, "total_us_per_tick": round(total, 2),
+            "devices_us_per_tick": devices, "tasks_us_per_tick_approx": per_task,
+            "rest_us_per_tick": round(total - sum(devices.values()) - sum(per_task.values()), 2),
+            "method": "devices: thread CPU time of each step(); tasks: the scheduler's run-time p50 x runs / ticks "
+                      "(wall clock); rest: the scheduler, hooks, timing wrappers and what p50 leaves out"}

@@ -81,6 +81,23 @@ def task_rows(r: dict[str, Any]) -> list[Row]:
              _n(t["overruns"])] for profile in ("dolphin", "mfc-fish") for name, t in d[profile]["tasks"].items()]
 
 
+def where_rows(r: dict[str, Any]) -> list[Row]:
+    """Each device and task of a lockstep tick, largest first, with its share of the tick."""
+    d = (r["details"].get("tickcpu") or {}).get("breakdown")
+    if not d:
+        return []
+    rows = []
+    for profile, b in d.items():
+        total = b["total_us_per_tick"]
+        items = [(f"device {n}", v) for n, v in b["devices_us_per_tick"].items()]
+        items += [(f"task {n}", v) for n, v in b["tasks_us_per_tick_approx"].items()]
+        items.append(("scheduler, hooks and the rest", b["rest_us_per_tick"]))
+        for name, v in sorted(items, key=lambda kv: -kv[1]):
+            rows.append([profile, name, _n(v, 1), f"{100 * v / total:.0f} %" if total else "—"])
+        rows.append([profile, "whole tick", _n(total, 1), "100 %"])
+    return rows
+
+
 def figure_rows(r: dict[str, Any]) -> list[Row]:
     """What, measured, physical limit or budget."""
     rows = []
@@ -122,6 +139,7 @@ TICK_HEAD = ["profile", "what", "per tick (cycle mean, p50) us", "heaviest tick 
              "tick p99 us", "tick p99.9 us", "tick max us"]
 TASK_HEAD = ["profile", "task", "period ms", "run p50 us", "run p99 us", "budget us", "overruns"]
 FIG_HEAD = ["figure", "measured", "limit"]
+WHERE_HEAD = ["profile", "part", "us per tick", "share"]
 GOAL_HEAD = ["goal", "state", "by how much"]
 
 
@@ -145,6 +163,8 @@ def _sections(r: dict[str, Any]) -> list[tuple[str, Row, list[Row]]]:
             ("CPU time per tick (lockstep, thread CPU time; cycle = the task table's hyperperiod)", TICK_HEAD,
              tick_rows(r)),
             ("lockstep, parser, CAN, telemetry, memory", FIG_HEAD, figure_rows(r)),
+            ("where a lockstep tick's CPU time goes (devices: thread CPU time; tasks: run-time p50 x runs per tick)",
+             WHERE_HEAD, where_rows(r)),
             ("per task (scheduler's own run-time figures, wall clock)", TASK_HEAD, task_rows(r))]
 
 

@@ -95,9 +95,13 @@ def run_rtloop(plan: Plan, live: Live) -> dict[str, Any]:
 
 
 def run_tickcpu(plan: Plan, live: Live) -> dict[str, Any]:
-    out = {}
+    out: dict[str, Any] = {}
     for profile in ("dolphin", "mfc-fish"):
         out[profile] = lockstep.tick_cpu(profile, plan.tick_cpu_s, live.stage(f"tick CPU {profile}", plan.tick_cpu_s))
+    out["breakdown"] = {}
+    for profile in ("dolphin", "mfc-fish"):
+        live.stage(f"where the time goes, {profile}")
+        out["breakdown"][profile] = lockstep.breakdown(profile, plan.tick_cpu_s / 2)
     out["clock_overhead_us"] = lockstep.clock_overhead_us()
     return out
 
@@ -139,7 +143,7 @@ RUNNERS: dict[str, Callable[[Plan, Live], dict[str, Any]]] = {
     "can": run_can, "telemetry": run_telemetry, "memory": run_memory,
 }
 #: the stages each part shows in the live line
-_STAGES = {"rtloop": lambda p: len(RATES_HZ) * p.rt_rounds * (1 + len(LOOP_VARIANTS)), "tickcpu": lambda p: 2,
+_STAGES = {"rtloop": lambda p: len(RATES_HZ) * p.rt_rounds * (1 + len(LOOP_VARIANTS)), "tickcpu": lambda p: 4,
            "lockstep": lambda p: 2, "parser": lambda p: 1, "can": lambda p: 1, "telemetry": lambda p: 1,
            "memory": lambda p: 1}
 
