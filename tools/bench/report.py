@@ -27,11 +27,40 @@ def machine_line(r: dict[str, Any]) -> str:
             f"{m.get('load_average_1min_end')}; {'--quick, ' if r['quick'] else ''}{r['elapsed_s']} s")
 
 
+def _top(parts: dict[str, float], n: int) -> str:
+    return ", ".join(f"{k} {v:.1f}" for k, v in sorted(parts.items(), key=lambda kv: -kv[1])[:n])
+
+
+def why(r: dict[str, Any], name: str) -> str:
+    """What the figures say about a missed goal (where the time goes, the load)."""
+    b = ((r["details"].get("tickcpu") or {}).get("breakdown") or {}).get("dolphin")
+    load = r["machine"].get("load_average_1min_start")
+    if name == "tick_cpu" and b:
+        return f"largest tasks (us per tick): {_top(b['tasks_us_per_tick_approx'], 3)}"
+    if name == "lockstep" and b:
+        parts = {f"device {k}": v for k, v in b["devices_us_per_tick"].items()}
+        parts.update({f"task {k}": v for k, v in b["tasks_us_per_tick_approx"].items()})
+        cpu = r.get("lockstep_speedup_cpu")
+        return (f"20x needs <= 50 us per 1 ms tick, firmware and simulator together; a tick takes "
+                f"{b['total_us_per_tick']:.0f} us of CPU (largest: {_top(parts, 4)}); by CPU time alone the "
+                f"speed-up is {cpu}x (load average {load})")
+    if name == "parser":
+        p = r["details"].get("parser") or {}
+        cpu = max((x.get("cpu_frames_per_s") or 0 for x in p.get("runs", {}).values()), default=0)
+        return f"by CPU time {cpu:,} frames/s (load average {load})"
+    if name == "loop_lateness":
+        return f"ratio p50 {r.get('lateness_ratio_p50')} (load average {load})"
+    return ""
+
+
 def goal_rows(r: dict[str, Any]) -> list[Row]:
     rows = []
     for g in r["goals"]:
         state = {True: "met", False: "MISSED", None: "not measured"}[g["met"]]
-        rows.append([g["what"], state, g["note"]])
+        note = g["note"]
+        if g["met"] is False and (extra := why(r, g["name"])):
+            note += f" — {extra}"
+        rows.append([g["what"], state, note])
     return rows
 
 
