@@ -164,3 +164,22 @@ def test_a_narrowed_amplifier_envelope_ramps_in_at_the_slew_limit() -> None:
         assert all(il.counts["gate_refusals"] == 0 and il.fault is None for il in amp.interlocks)
     finally:
         rig.close()
+
+
+def test_a_paused_swing_stays_paused_and_resumes_with_the_amplitude_set_meanwhile(dolphin: Rig) -> None:
+    rig = dolphin
+    rig.step(100)
+    t = rig.mark()
+    rig.gcs.command(mav2.MAV_CMD_DO_PAUSE_CONTINUE, 0)
+    assert rig.ack(mav2.MAV_CMD_DO_PAUSE_CONTINUE, t).result == mav2.MAV_RESULT_ACCEPTED
+    cpg = rig.fw.parts.objects["cpg"]
+    assert cpg.command.amp_deg == 0.0
+    m, texts = _set(rig, "CPG_AMP_DEG", 20.0)
+    assert m.param_value == 20.0 and not texts
+    assert cpg.command.amp_deg == 0.0  # still paused
+    m, _ = _set(rig, "CPG_FREQ_HZ", 1.5)
+    assert cpg.command.freq_hz == 1.5 and cpg.command.amp_deg == 0.0
+    t = rig.mark()
+    rig.gcs.command(mav2.MAV_CMD_DO_PAUSE_CONTINUE, 1)
+    assert rig.ack(mav2.MAV_CMD_DO_PAUSE_CONTINUE, t).result == mav2.MAV_RESULT_ACCEPTED
+    assert (cpg.command.amp_deg, cpg.command.freq_hz) == (20.0, 1.5)

@@ -183,6 +183,18 @@ class Steering:
         self.paused = True
         return ACCEPTED, "swing paused"
 
+    def keep_paused(self, changed: dict[str, Any]) -> None:
+        """While paused, a swing amplitude set another way (``changed`` fields of a PARAM_SET) is kept
+        for resume, not swung."""
+        t = self.target() if self.paused else None
+        if t is None:
+            return
+        zero = {k: 0.0 for k in ("amp_deg", "a1", "a2") if k in _names(t)}
+        picked = {k: float(v) for k, v in changed.items() if k in zero}
+        if picked:
+            self.last = {**(self.last or {}), **picked}
+            apply_command(t, zero)
+
     def resume(self) -> Result:
         t = self.target()
         if t is None:

@@ -193,9 +193,12 @@ class LinkTask:
             self.steering.amp_max_deg, self.steering.deadband = value.manual_amp_max_deg, value.manual_deadband
             self._replan_ns = None
             return True
+        old = getattr(self.params.cfg, section)
         for obj in part_objects(self.parts):
             fn = getattr(obj, "reconfigure", None)
             if obj is not self and callable(fn) and fn(section, value):
+                self.steering.keep_paused({f: getattr(value, f) for f in getattr(value, "__dataclass_fields__", {})
+                                           if getattr(value, f) != getattr(old, f)})
                 return True
         return False
 
