@@ -18,7 +18,6 @@ import select
 import sys
 import termios
 import time
-import tty
 from dataclasses import replace
 from typing import Any
 
@@ -171,12 +170,11 @@ _STEER = {"f": ("freq_hz", -0.1), "F": ("freq_hz", 0.1), "a": ("amp_deg", -5.0),
 
 
 def _run_keys(swing: Any) -> float:
-    from tools.jog.interactive import Screen, read_keys
+    from tools.jog.interactive import Screen, keys_mode, read_keys
 
     screen = Screen(sys.stdout)
     fd = sys.stdin.fileno()
-    saved = termios.tcgetattr(fd)
-    tty.setcbreak(fd)
+    saved = keys_mode(fd)
     screen.event(KEYS)
     pending, next_render = b"", 0.0
     try:

@@ -92,7 +92,7 @@ class Swing:
             lo, hi = self.link.cfg.min_angle_deg, self.link.cfg.max_angle_deg
             g2 = min(max(sp.gamma2_deg, lo), hi)
             self.motor_clamps += g2 != sp.gamma2_deg
-            self.link.aim(g2)
+            self.link.aim(g2, check_faults=False)
         self.link.tick()
         if sp is not None:
             self.servo.write(sp.gamma1_deg, now)

@@ -157,6 +157,17 @@ def read_keys(buf: bytes) -> tuple[list[str], bytes]:
     return out, b""
 
 
+def keys_mode(fd: int) -> list[Any]:
+    """cbreak (keys one by one, Ctrl-C still a signal) without XON/XOFF, so Ctrl-S cannot freeze the loop;
+    returns the settings to restore."""
+    saved = termios.tcgetattr(fd)
+    tty.setcbreak(fd)
+    mode = termios.tcgetattr(fd)
+    mode[0] &= ~termios.IXON
+    termios.tcsetattr(fd, termios.TCSADRAIN, mode)
+    return saved
+
+
 def run(link: MotorLink, args: argparse.Namespace) -> dict[str, Any]:
     if not sys.stdin.isatty():
         raise JogError("the interactive mode needs a terminal: give an action instead (--to, --by, --speed, --status)",
@@ -164,8 +175,7 @@ def run(link: MotorLink, args: argparse.Namespace) -> dict[str, Any]:
     screen = Screen(sys.stderr if args.json else sys.stdout)
     jog = Jogger(link, screen)
     fd = sys.stdin.fileno()
-    saved = termios.tcgetattr(fd)
-    tty.setcbreak(fd)
+    saved = keys_mode(fd)
     screen.event(f"motor id {link.cfg.motor_id} on {link.spec}: limits {link.cfg.min_angle_deg:g}..{link.cfg.max_angle_deg:g} deg, "
                  f"{link.cfg.max_speed_rpm:g} rpm. {HELP}")
     why = link.blocking_fault()

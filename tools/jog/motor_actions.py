@@ -146,7 +146,7 @@ def with_motion(args: argparse.Namespace, motor: HtMotor, spec: BusSpec, action:
     """Motion: connect, refuse early (fault, limits), start the guardian, move; motor off on any way out."""
     link = _connected(motor, spec)
     why = link.blocking_fault()
-    if why is not None:
+    if why is not None and action != "interactive":  # the interactive mode shows it and offers to clear it
         raise JogError(why, EXIT_REFUSED, link.snapshot())
     if action == "to":  # refused before the guardian starts or anything is sent
         link.check_angle(args.to)

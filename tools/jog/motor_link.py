@@ -117,10 +117,14 @@ class MotorLink:
                            "(the limits come from [motor] min/max_angle_deg, narrowed by --min-angle/--max-angle)",
                            EXIT_REFUSED, self.snapshot())
 
-    def aim(self, angle_deg: float) -> None:
-        """The position command from now on (sent by the next :meth:`tick`)."""
+    def aim(self, angle_deg: float, *, check_faults: bool = True) -> None:
+        """The position command from now on (sent by the next :meth:`tick`).
+
+        ``check_faults=False`` while a motion goes on (a stream of set-points): :meth:`tick` stops it on a
+        motor fault, and on a silence longer than ``SILENT_FAIL_S`` (a late reply or two is not a reason)."""
         self.check_angle(angle_deg)
-        self._check_can_move()
+        if check_faults or self.command is None:
+            self._check_can_move()
         self.command = Command("position", angle_deg)
         self.failure = None
 
@@ -184,6 +188,7 @@ class MotorLink:
     def tick(self) -> None:
         """Read what came in (the driver's watchdog acts here if the loop stalled), then resend the command."""
         now = time.monotonic()
+        self._beat()
         try:
             replies = self.motor.poll()
         except MotorError as exc:
@@ -193,12 +198,12 @@ class MotorLink:
         if self.command is not None and "watchdog" in self.motor.faults:
             self._fail(f"this tool's loop stalled for longer than [motor] watchdog_ms = {self.cfg.watchdog_ms:g} ms: "
                        "the driver's watchdog turned the motor off")
-        self._send()
         for r in replies:
             if r.command == "motor_off" and r.latency_ns is None and now - self._own_off_at > 1.0:
                 if self.command is not None:
                     self._fail("the motor was turned off by another node on the bus (caudal jog motor --stop "
                                "from another terminal?); not resuming")
+        self._send()
         try:
             if self.command is None and now >= self._next_pos:
                 self.motor.read_position()
@@ -214,13 +219,16 @@ class MotorLink:
             self.note = (f"frames on motor id {self.cfg.motor_id}'s ids that are not its replies: another controller "
                          "is on the bus (a second caudal jog?)")
             self.events.append(self.note)
-        if self.guardian is not None:
-            try:
-                self.guardian.beat()
-            except GuardianError as exc:
-                self.guardian = None
-                self.fatal = True
-                self._fail(f"{exc}; stopping: without it, killing this tool would leave the motor running")
+
+    def _beat(self) -> None:
+        if self.guardian is None:
+            return
+        try:
+            self.guardian.beat()
+        except GuardianError as exc:
+            self.guardian = None
+            self.fatal = True
+            self._fail(f"{exc}; stopping: without it, killing this tool would leave the motor running")
 
     def _watch_faults(self, now: float) -> None:
         silent = "silent" in self.motor.faults

@@ -1,0 +1,209 @@
+"""caudal jog across processes on SocketCAN vcan0: the contract, SIGKILL and the guardian, a stop from a second
+terminal, the interactive mode on a pty, the CPG swing.
+
+Each test runs the emulator as its own process (``python -m sim_hal.ht_motor_emulator``) and ``caudal jog`` as
+another; the test watches the bus from a third socket. Skipped with the reason when vcan0 is absent; CI runs them
+inside User-Mode Linux: ``.ci/vcan-vm.sh /work/venv/bin/pytest tests/test_jog_vcan.py``.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+
+import can
+import pytest
+
+from drivers.htmotor.config import MotorConfig
+from drivers.htmotor.driver import HtMotor
+
+pytestmark = [pytest.mark.vcan, pytest.mark.timeout(120)]
+
+
+def _vcan0_reason() -> str | None:
+    if not os.path.exists("/sys/class/net/vcan0"):
+        return ("no SocketCAN vcan0 here: sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && "
+                "sudo ip link set up vcan0, or run: .ci/vcan-vm.sh /work/venv/bin/pytest tests/test_jog_vcan.py")
+    try:
+        can.Bus(interface="socketcan", channel="vcan0").shutdown()
+    except (OSError, can.CanError) as exc:
+        return f"vcan0 exists but cannot be opened: {exc}"
+    return None
+
+
+_REASON = _vcan0_reason()
+if _REASON is not None:
+    pytestmark.append(pytest.mark.skip(reason=_REASON))
+
+JOG = [sys.executable, "-m", "tools.cli", "jog"]
+BUS = ["--interface", "socketcan", "--channel", "vcan0", "--id", "1"]
+OFF_ID = 0x501
+
+
+class Watch:
+    """The test's own sockets on vcan0: a driver to ask the motor, and a sniffer of motor-off requests."""
+
+    def __init__(self) -> None:
+        self.bus = can.Bus(interface="socketcan", channel="vcan0")
+        # wide bounds: this observer must never hold the motor itself (the driver's bound stop)
+        self.motor = HtMotor(self.bus, MotorConfig(min_angle_deg=-3600.0, max_angle_deg=3600.0))
+        self.sniff = can.Bus(interface="socketcan", channel="vcan0",
+                             can_filters=[{"can_id": OFF_ID, "can_mask": 0x7FF, "extended": False}])
+
+    def status(self) -> dict:
+        self.motor.read_status()
+        self.motor.wait_reply("read_status", 0.5)
+        self.motor.read_position()
+        self.motor.wait_reply("read_position", 0.5)
+        s = self.motor.state
+        return {"run_state": s.run_state, "angle_deg": s.angle_deg, "speed_rpm": s.speed_rpm}
+
+    def off_requests(self) -> int:
+        n = 0
+        while (m := self.sniff.recv(timeout=0)) is not None:
+            n += m.dlc == 0  # the request (the motor's reply has 8 bytes)
+        return n
+
+    def wait(self, cond, timeout_s: float = 10.0) -> dict:
+        end = time.monotonic() + timeout_s
+        while True:
+            s = self.status()
+            if cond(s):
+                return s
+            assert time.monotonic() < end, f"motor state not reached: {s}"
+            time.sleep(0.05)
+
+    def close(self) -> None:
+        self.bus.shutdown()
+        self.sniff.shutdown()
+
+
+@pytest.fixture
+def watch() -> Iterator[Watch]:
+    emu = subprocess.Popen([sys.executable, "-m", "sim_hal.ht_motor_emulator", "--channel", "vcan0"],
+                           stderr=subprocess.PIPE, text=True)
+    for _ in range(10):  # python-can logs its own lines first
+        line = emu.stderr.readline()
+        if "emulated HT-S-6025" in line or not line:
+            break
+    assert "emulated HT-S-6025" in line
+    w = Watch()
+    try:
+        yield w
+    finally:
+        w.close()
+        emu.terminate()
+        emu.wait(10)
+
+
+def run(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*JOG, *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_vcan_contract_to_90deg_wait_json(watch):
+    r = run("motor", *BUS, "--to", "90deg", "--wait", "--json")
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert r.stdout.count("\n") == 1
+    assert d["angle_deg"] == pytest.approx(90.0, abs=0.5) and abs(d["speed_rpm"]) <= 1.0 and d["faults"] == []
+    assert watch.status()["angle_deg"] == pytest.approx(90.0, abs=0.5)  # seen by another node
+
+
+def test_vcan_contract_stop_sends_motor_off_and_exits_0(watch):
+    watch.motor.set_speed(speed_rpm=20.0, watchdog_ms=60_000)
+    watch.wait(lambda s: s["run_state"] == 2)
+    watch.off_requests()
+    r = run("motor", *BUS, "--stop")
+    assert r.returncode == 0, r.stderr
+    assert "motor off, confirmed" in r.stdout
+    assert watch.off_requests() >= 1
+    watch.wait(lambda s: s["run_state"] == 0)
+
+
+def _start(*args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen([*JOG, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def test_socketcan_sigkill_the_guardian_turns_the_motor_off(watch):
+    p = _start("motor", *BUS, "--speed=-20rpm")
+    watch.wait(lambda s: s["run_state"] == 2 and (s["speed_rpm"] or 0) < -10)
+    watch.off_requests()
+    p.kill()  # SIGKILL: no handler of the tool runs
+    p.wait(10)
+    s = watch.wait(lambda s: s["run_state"] == 0, timeout_s=3.0)
+    assert abs(s["speed_rpm"]) < 25.0 and watch.off_requests() >= 1
+    err = p.stderr.read()
+    assert "guardian" in err and "ended without releasing" in err and "turned off (confirmed by the motor)" in err
+
+
+def test_socketcan_without_the_guardian_sigkill_leaves_the_motor_running(watch):
+    """The honest counterpart: the HT protocol has no command timeout, so nothing in the motor stops it."""
+    p = _start("motor", *BUS, "--speed=-10rpm", "--guardian", "off")
+    watch.wait(lambda s: s["run_state"] == 2)
+    p.kill()
+    p.wait(10)
+    time.sleep(1.0)
+    s = watch.status()
+    assert s["run_state"] == 2 and s["speed_rpm"] == pytest.approx(-10.0, abs=1.0)
+    assert run("motor", *BUS, "--stop").returncode == 0
+    watch.wait(lambda s: s["run_state"] == 0)
+
+
+def test_socketcan_a_stopped_tool_is_turned_off_by_the_guardian_and_gives_up(watch):
+    p = _start("motor", *BUS, "--speed", "10rpm")
+    watch.wait(lambda s: s["run_state"] == 2)
+    p.send_signal(signal.SIGSTOP)  # hung: no heartbeat
+    try:
+        watch.wait(lambda s: s["run_state"] == 0, timeout_s=3.0)
+    finally:
+        p.send_signal(signal.SIGCONT)
+    _, err = p.communicate(timeout=20)
+    assert p.returncode == 1 and "no heartbeat" in err and "turned off (confirmed by the motor)" in err
+    # woken up, the tool finds the guardian gone or its own loop stalled past the watchdog: either way it stops
+    assert "has gone" in err or "the driver's watchdog turned the motor off" in err
+    time.sleep(0.2)
+    assert watch.status()["run_state"] == 0  # and the tool did not start it again
+
+
+def test_socketcan_stop_from_a_second_terminal_ends_a_running_jog(watch):
+    p = _start("motor", *BUS, "--speed", "10rpm", "--json")
+    watch.wait(lambda s: s["run_state"] == 2)
+    assert run("motor", *BUS, "--stop").returncode == 0
+    out, err = p.communicate(timeout=20)
+    assert p.returncode == 1 and "turned off by another node" in err
+    assert json.loads(out)["faults"] == ["stopped-by-other"]
+    time.sleep(0.2)
+    assert watch.status()["run_state"] == 0
+
+
+def test_vcan_interactive_on_a_pty_ctrl_c_leaves_the_motor_off(watch):
+    import pexpect
+    env = {k: v for k, v in os.environ.items() if k not in ("COLUMNS", "LINES")}  # the pty's size counts
+    c = pexpect.spawn(JOG[0], [*JOG[1:], "motor", *BUS], dimensions=(24, 200), timeout=20, encoding="utf-8", env=env)
+    c.expect("keys:")
+    c.send("l")
+    c.expect(r"angle +\+[45]\.\d\d deg  speed +[+-]0\.0")
+    c.send(".")  # run at +10 rpm
+    c.expect(r"at \+10\.0 rpm")
+    watch.wait(lambda s: s["run_state"] == 2)
+    watch.off_requests()
+    c.sendintr()
+    c.expect("interrupted")
+    c.expect(pexpect.EOF)
+    c.close()
+    assert c.exitstatus == 130
+    assert watch.off_requests() >= 1
+    watch.wait(lambda s: s["run_state"] == 0, timeout_s=2.0)
+
+
+def test_vcan_cpg_swing_on_the_emulated_motor(watch):
+    r = run("cpg", *BUS, "--servo", "dry-run", "--freq-hz", "1", "--amp-deg", "20", "--dir-deg", "90", "--for", "3", "--json")
+    assert r.returncode == 0, r.stderr
+    m = json.loads(r.stdout)["measured"]
+    assert m["gamma2_setpoint_amp_deg"] == pytest.approx(20.0 * 1.0350, rel=0.02)  # a / (r cos delta) = 1.035
+    assert m["motor_amp_deg"] == pytest.approx(m["gamma2_setpoint_amp_deg"], rel=0.1)
+    assert watch.status()["run_state"] == 0
