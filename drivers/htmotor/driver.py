@@ -82,16 +82,10 @@ class HtMotor:
         return f"motor id {self.cfg.motor_id} on {getattr(self.bus, 'channel_info', type(self.bus).__name__)}"
 
     def update_limits(self, config: MotorConfig) -> None:
-        """Take new bounds, speed and power limits and watchdog from ``config``, from the next command on.
-
-        The motor's identity, gearing, encoder and reply timing cannot change on a running
-        driver (:class:`MotorCommandError`); a new ``max_speed_rpm`` is sent with the next
-        position command.
-        """
-        for name in _FIXED:
-            if getattr(config, name) != getattr(self.cfg, name):
-                raise MotorCommandError(f"motor.{name} cannot change on a running driver "
-                                        f"({getattr(self.cfg, name)!r} -> {getattr(config, name)!r}); restart with it")
+        """New bounds, speed and power limits, watchdog from the next command (identity, gearing, timing fixed)."""
+        fixed = [n for n in _FIXED if getattr(config, n) != getattr(self.cfg, n)]
+        if fixed:
+            raise MotorCommandError(f"motor {', '.join(fixed)} cannot change on a running driver; restart with it")
         self.cfg = config
 
     # ---- commands --------------------------------------------------------------

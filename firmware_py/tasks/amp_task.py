@@ -24,10 +24,10 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from drivers.amd2012 import AmplifierConfig, AmplifierConfigError
+from drivers.amd2012 import AmplifierConfig
 from drivers.interlock import AmpChannelOutput, AmpInterlock
 from firmware_py.profiles.common import BuildContext
-from firmware_py.tasks.live import Kind, LiveChangeRefused, live_changes
+from firmware_py.tasks.live import Kind, reconfigure_owned
 
 log = logging.getLogger(__name__)
 
@@ -126,19 +126,10 @@ class AmpTask:
     def reconfigure(self, section: str, value: Any) -> bool:
         """Take a new ``[amplifier]``; False for another section. Raises LiveChangeRefused (nothing
         changed) for a fixed field, an envelope wider or a slew limit higher than at start-up."""
-        if section != "amplifier":
-            return False
-        changed = live_changes("amplifier", self.startup, self.cfg, value, LIVE, FIXED_WHY)
-        if changed:
-            try:  # the channels share one configuration: if the first takes it, all do
-                for il in self.interlocks:
-                    il.retune(value)
-            except AmplifierConfigError as exc:
-                raise LiveChangeRefused(str(exc), "refused by the interlock") from exc
-            self.reconfigured += 1
-            log.info("amplifiers: %s", ", ".join(f"{k} = {v:g}" for k, v in changed.items()))
-        self.cfg = value
-        return True
+        def apply(changed: dict[str, Any]) -> None:
+            for il in self.interlocks:  # one configuration for all: if the first takes it, all do
+                il.retune(value)  # AmplifierConfigError (a ValueError) refuses it
+        return reconfigure_owned(self, "amplifier", section, value, LIVE, apply, FIXED_WHY, "refused by the interlock")
 
     def _disarm_all(self, reason: str) -> None:
         for il in self.interlocks:

@@ -27,7 +27,7 @@ from typing import Any
 from firmware_py.config.control import CpgConfig
 from firmware_py.models.cpg import CpgCommand, CpgCommandError, CpgLimits, HopfCpg
 from firmware_py.profiles.common import BuildContext, Parts, task
-from firmware_py.tasks.live import Kind, LiveChangeRefused, live_changes
+from firmware_py.tasks.live import Kind, reconfigure_owned
 from firmware_py.topics import Topics
 
 log = logging.getLogger(__name__)
@@ -97,22 +97,13 @@ class CpgTask:
         Raises :class:`~firmware_py.tasks.live.LiveChangeRefused` (nothing changed) for a fixed
         field, a limit widened beyond the start-up one, or a command outside the limits.
         """
-        if section != "cpg":
-            return False
-        changed = live_changes("cpg", self.startup, self.cfg, value, LIVE, FIXED_WHY)
-        if changed:
+        def apply(changed: dict[str, Any]) -> None:
             params = value.params()
             cmd = _inside(dataclasses.replace(self.command, **{k: v for k, v in changed.items() if k in COMMAND_FIELDS}),
                           params.limits)
-            try:
-                applied = self.cpg.retune(params, cmd if cmd != self.command else None)
-            except ValueError as exc:
-                raise LiveChangeRefused(str(exc), "outside the command limits") from exc
+            self.cpg.retune(params, cmd if cmd != self.command else None)  # a ValueError refuses it
             self._publish_command = True
-            self.reconfigured += 1
-            log.info("cpg reconfigured: %s; command %s", ", ".join(f"{k} = {v!r}" for k, v in changed.items()), applied)
-        self.cfg = value
-        return True
+        return reconfigure_owned(self, "cpg", section, value, LIVE, apply, FIXED_WHY, "outside the command limits")
 
     def run(self, now_ns: int) -> None:
         cpg = self.cpg

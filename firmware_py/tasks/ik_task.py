@@ -28,7 +28,7 @@ from firmware_py.config.control import IkConfig
 from firmware_py.models.kinematics import KinematicParams, joint_from_drive_deg
 from firmware_py.profiles.common import BuildContext, Parts, task
 from firmware_py.supervisor import Supervisor
-from firmware_py.tasks.live import Kind, RampedRange, live_changes
+from firmware_py.tasks.live import Kind, RampedRange, reconfigure_owned
 from firmware_py.topics import Topics
 
 log = logging.getLogger(__name__)
@@ -110,19 +110,12 @@ class IkTask:
     def reconfigure(self, section: str, value: Any) -> bool:
         """Take a new ``[ik]``; False for another section. Raises LiveChangeRefused (nothing changed)
         for a range wider than the start-up one."""
-        if section != "ik":
-            return False
-        changed = live_changes("ik", self.startup, self.cfg, value, LIVE)
-        self.cfg = value
-        if changed:
-            self.reconfigured += 1
+        def apply(changed: dict[str, Any]) -> None:
             r1, r2 = self._ranges or (RampedRange(self._lo1, self._hi1), RampedRange(self._lo2, self._hi2))
             r1.retarget(value.gamma1_min_deg, value.gamma1_max_deg)
             r2.retarget(value.gamma2_min_deg, value.gamma2_max_deg)
             self._ranges = (r1, r2)
-            log.info("ik ranges -> gamma1 [%g, %g], gamma2 [%g, %g] deg", value.gamma1_min_deg, value.gamma1_max_deg,
-                     value.gamma2_min_deg, value.gamma2_max_deg)
-        return True
+        return reconfigure_owned(self, "ik", section, value, LIVE, apply)
 
     def _ramp(self, now_ns: int) -> None:
         assert self._ranges is not None

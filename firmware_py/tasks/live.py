@@ -18,10 +18,13 @@ clamping range to a new one without a step in the clamped signal.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+import logging
+from collections.abc import Callable, Mapping
 from typing import Any, Literal
 
 from firmware_py.config.schema import ConfigError, check_section
+
+log = logging.getLogger(__name__)
 
 Kind = Literal["free", "floor", "ceiling"]
 FIXED = "cannot change while running"
@@ -70,6 +73,28 @@ def live_changes(section: str, startup: Any, current: Any, new: Any, kinds: Mapp
                 f"narrowed; raise it in the configuration and restart", f"> start-up {start:g}: lower only")
         out[f.name] = v
     return out
+
+
+def reconfigure_owned(owner: Any, own: str, section: str, value: Any, kinds: Mapping[str, Kind],
+                      apply: Callable[[dict[str, Any]], None], fixed_why: Mapping[str, str] | str = "it is fixed at "
+                      "start-up", refused: str = "refused by its owner") -> bool:
+    """A task's ``reconfigure``: False unless ``section`` is ``own``; else :func:`live_changes` against
+    ``owner.startup`` and ``owner.cfg``, ``apply(changed)`` (a ValueError from it refuses the whole
+    change, with ``refused`` as its short form), then ``owner.cfg = value`` and ``owner.reconfigured`` + 1."""
+    if section != own:
+        return False
+    changed = live_changes(own, owner.startup, owner.cfg, value, kinds, fixed_why)
+    if changed:
+        try:
+            apply(changed)
+        except LiveChangeRefused:
+            raise
+        except ValueError as exc:
+            raise LiveChangeRefused(str(exc), refused) from exc
+        owner.reconfigured += 1
+        log.info("[%s] while running: %s", own, ", ".join(f"{k} = {v!r}" for k, v in changed.items()))
+    owner.cfg = value
+    return True
 
 
 class RampedRange:

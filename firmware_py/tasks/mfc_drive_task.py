@@ -27,7 +27,7 @@ from typing import Any
 from firmware_py.config.mfc import MfcConfig
 from firmware_py.lifecycle import Lifecycle
 from firmware_py.models.mfc_drive import DriveCommand, DriveGenerator, DriveLimits, bimorph_volts
-from firmware_py.tasks.live import Kind, live_changes
+from firmware_py.tasks.live import Kind, reconfigure_owned
 from firmware_py.topics import Topics
 
 log = logging.getLogger(__name__)
@@ -79,21 +79,14 @@ class MfcDriveTask:
     def reconfigure(self, section: str, value: Any) -> bool:
         """Take a new ``[mfc]``; False for another section. Raises LiveChangeRefused (nothing
         changed) for a cap, a rate or a drive range beyond the start-up one."""
-        if section != "mfc":
-            return False
-        changed = live_changes("mfc", self.startup, self.cfg, value, LIVE)
-        self.cfg = value
-        if not changed:
-            return True
-        self.reconfigured += 1
-        log.info("mfc: %s", ", ".join(f"{k} = {v:g}" for k, v in changed.items()))
-        if set(changed) - set(COMMAND_FIELDS):
-            self.generator.limits = _limits(value)
-            self.generator.set_command()  # the running command inside a lowered cap
-        cmd = {k: v for k, v in changed.items() if k in COMMAND_FIELDS}
-        if cmd:
-            self.set_command(**cmd)
-        return True
+        def apply(changed: dict[str, Any]) -> None:
+            if set(changed) - set(COMMAND_FIELDS):
+                self.generator.limits = _limits(value)
+                self.generator.set_command()  # the running command inside a lowered cap
+            cmd = {k: v for k, v in changed.items() if k in COMMAND_FIELDS}
+            if cmd:
+                self.set_command(**cmd)
+        return reconfigure_owned(self, "mfc", section, value, LIVE, apply)
 
     @property
     def command(self) -> DriveCommand:

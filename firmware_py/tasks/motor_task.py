@@ -37,7 +37,7 @@ from drivers.htmotor.protocol import RUN_STATES
 from drivers.htmotor.state import MotorError
 from firmware_py.profiles.common import BuildContext, Parts, task
 from firmware_py.supervisor import Action
-from firmware_py.tasks.live import Kind, LiveChangeRefused, live_changes
+from firmware_py.tasks.live import Kind, reconfigure_owned
 
 log = logging.getLogger(__name__)
 
@@ -119,18 +119,8 @@ class MotorTask:
     def reconfigure(self, section: str, value: Any) -> bool:
         """Take a new ``[motor]``; False for another section. Raises LiveChangeRefused (nothing
         changed) for a fixed field or a limit beyond the start-up one."""
-        if section != "motor":
-            return False
-        changed = live_changes("motor", self.startup, self.cfg, value, LIVE, FIXED_WHY)
-        if changed:
-            try:
-                self.driver.update_limits(value)
-            except MotorError as exc:
-                raise LiveChangeRefused(str(exc), "cannot change while running") from exc
-            self.reconfigured += 1
-            log.info("motor: %s", ", ".join(f"{k} = {v:g}" for k, v in changed.items()))
-        self.cfg = value
-        return True
+        return reconfigure_owned(self, "motor", section, value, LIVE, lambda _: self.driver.update_limits(value),
+                                 FIXED_WHY, "cannot change while running")
 
     def _command(self, now_ns: int) -> None:
         s = self.ctx.topics.get(self.topic)

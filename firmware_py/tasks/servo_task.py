@@ -30,7 +30,7 @@ from typing import Any
 
 from drivers.servo_hs7940 import ServoCommandError, ServoConfig, ServoEncoder
 from firmware_py.profiles.common import BuildContext, Parts, task
-from firmware_py.tasks.live import Kind, RampedRange, live_changes
+from firmware_py.tasks.live import Kind, RampedRange, reconfigure_owned
 
 log = logging.getLogger(__name__)
 
@@ -137,17 +137,11 @@ class ServoTask:
     def reconfigure(self, section: str, value: Any) -> bool:
         """Take a new ``[servo]``; False for another section. Raises LiveChangeRefused (nothing
         changed) for a fixed field or a travel or timeout beyond the start-up one."""
-        if section != "servo":
-            return False
-        changed = live_changes("servo", self.startup, self.cfg, value, LIVE, FIXED_WHY)
-        self.cfg = value
-        if changed:
-            self.reconfigured += 1
+        def apply(changed: dict[str, Any]) -> None:
             travel = self._travel or RampedRange(*self.encoder.travel)
             travel.retarget(value.min_angle_deg, value.max_angle_deg)
             self._travel = travel
-            log.info("servo: %s", ", ".join(f"{k} = {v:g}" for k, v in changed.items()))
-        return True
+        return reconfigure_owned(self, "servo", section, value, LIVE, apply, FIXED_WHY)
 
     def _ramp_travel(self, dt_s: float) -> None:
         t = self._travel
