@@ -148,6 +148,24 @@ def test_cpg_limits_only_narrow_and_a_running_command_outside_is_brought_in() ->
     with pytest.raises(LiveChangeRefused, match="cpg.coupling cannot change while running"):
         task.reconfigure("cpg", replace(cfg, amp_max_deg=40.0, coupling="seed"))
     assert task.reconfigure("ik", IkConfig()) is False  # not its section
+    with pytest.raises(LiveChangeRefused) as e:  # a shorter substep would cost more per tick
+        task.reconfigure("cpg", replace(cfg, amp_max_deg=40.0, max_substep_ms=0.5))
+    assert e.value.short == "< start-up 1: raise only"
+
+
+def test_cpg_weights_and_gain_change_live_without_a_step() -> None:
+    topics, cfg = Topics(), CpgConfig()
+    task = CpgTask(topics, cfg)
+    xs = _run_cpg(task, topics, range(0, 2100))
+    for k, change in enumerate(({"k": 3.0}, {"k": 3.0, "h1": 1.0, "h2": 8.0}, {"k": 3.0, "h1": 1.0, "h2": 8.0,
+                                                                                "max_substep_ms": 2.0})):
+        assert task.reconfigure("cpg", replace(cfg, **change))
+        xs += _run_cpg(task, topics, range(2100 + 700 * k, 2800 + 700 * k))
+    xi = np.asarray(xs)
+    assert np.abs(np.diff(xi, axis=0)).max() < 2 * math.pi * 30.0 / 1000 * 1.02  # 30 deg at 1 Hz: 0.19 deg/ms
+    assert task.cpg.params.k == 3.0 and task.counters()["reconfigured"] == 3
+    m = measure(np.arange(len(xi)) * 1e-3, xi, settle_s=2.2)
+    assert (m.amp_deg, m.freq_hz) == pytest.approx((30.0, 1.0), rel=0.02)  # the same swing
 
 
 # ---- IK -------------------------------------------------------------------------------------

@@ -10,12 +10,12 @@ command stays -- and the oscillators carry their state into the new swing, so th
 output never steps. ``cpg.command`` is published at start and on every change.
 
 :meth:`CpgTask.reconfigure` takes a new ``[cpg]`` while running (MAVLink PARAM_SET):
-the swing command (frequency, amplitude, direction, lag, biases) goes through the
-same validated command path, ramped in over ``transition_cycles``; the weights h1,
-h2, the gain k (the state is rescaled: no step), the transition length and the
-substep change the dynamics only; the command limits and the bias slew may only be
-narrowed inside the start-up ones (a running command outside is brought inside,
-smoothly); the coupling is fixed while running.
+the swing command (frequency, amplitude, direction, lag, biases) goes through
+:meth:`CpgTask.set_command`, ramped in over ``transition_cycles``; the weights h1,
+h2, the gain k (the state is rescaled: no step) and the transition length change the
+dynamics only; the command limits and the bias slew may only be narrowed inside the
+start-up ones (a running command outside is brought inside, smoothly), the substep
+only lengthened (a shorter one costs more per tick); the coupling is fixed.
 """
 from __future__ import annotations
 
@@ -35,7 +35,7 @@ log = logging.getLogger(__name__)
 COMMAND_FIELDS = ("freq_hz", "amp_deg", "dir_deg", "lag_deg", "bias1_deg", "bias2_deg")
 #: what [cpg] may change while running (see firmware_py.tasks.live)
 LIVE: dict[str, Kind] = {**dict.fromkeys(COMMAND_FIELDS, "free"), "h1": "free", "h2": "free", "k": "free",
-                         "transition_cycles": "free", "max_substep_ms": "free", "bias_slew_dps": "ceiling",
+                         "transition_cycles": "free", "max_substep_ms": "floor", "bias_slew_dps": "ceiling",
                          "freq_min_hz": "floor", "freq_max_hz": "ceiling", "amp_max_deg": "ceiling",
                          "bias_max_deg": "ceiling"}
 FIXED_WHY = {"coupling": "the two couplings have different limit cycles and transitions"}
@@ -101,6 +101,9 @@ class CpgTask:
             params = value.params()
             cmd = _inside(dataclasses.replace(self.command, **{k: v for k, v in changed.items() if k in COMMAND_FIELDS}),
                           params.limits)
+            if set(changed) <= set(COMMAND_FIELDS):
+                self.set_command(cmd)  # the swing only: the link's validated entry (CpgCommandError refuses it)
+                return
             self.cpg.retune(params, cmd if cmd != self.command else None)  # a ValueError refuses it
             self._publish_command = True
         return reconfigure_owned(self, "cpg", section, value, LIVE, apply, FIXED_WHY, "outside the command limits")
