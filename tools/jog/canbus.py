@@ -8,7 +8,6 @@ missing or down interface otherwise fails late, or not at all, with an errno.
 from __future__ import annotations
 
 import errno
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -102,17 +101,3 @@ def sending_fix(spec: BusSpec, exc: BaseException) -> str:
         return ("no node acknowledges the frames (the transmit queue is full): check that the motor is powered, "
                 f"its bitrate is the bus's ({spec.bitrate // 1000} kbit/s), and the bus is terminated (120 ohm at both ends)")
     return f"check the adapter and its cable ({exc})"
-
-
-def where(spec: BusSpec, motor_id: int) -> str:
-    return f"motor id {motor_id} on {spec}"
-
-
-def pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
