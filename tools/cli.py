@@ -21,7 +21,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "plot": ("tools.cmd_plot", "draw a run log as PNG plots (CPG, actuators, IMU, attack angle, timing)"),
     "identify": ("tools.cmd_identify", "identify the tendon offsets a and b (seed 000) into the configuration"),
     "verify": ("tools.cmd_verify", "verify the tail model: model vs measured fluke trajectory (RMSE, PNG)"),
-    "jog": ("tools.cmd_jog", "move one actuator by hand (servo angle, amplifier voltage); --dry-run prints what would be sent"),
+    "jog": ("tools.cmd_jog", "move one actuator by hand: motor on CAN (--stop first), CPG swing, servo, amplifier; keys on a terminal"),
     "strain": ("tools.cmd_strain", "calibrate the MFC fish's strain gauges (eq. 11), make test data, show a spine"),
     "imu": ("tools.cmd_imu", "JY901 IMU: decode a capture or a live port (--json), set a device up"),
     "sim": ("tools.cmd_sim", "serve the simulated hardware to a firmware in another process (vcan0, ptys, sysfs)"),
