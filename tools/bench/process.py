@@ -3,10 +3,16 @@
 ``caudal run`` runs as a child (lockstep, the simulated robot), for the dolphin
 with its MAVLink link on (``--mavlink udpout:127.0.0.1:PORT --mavlink-baud 9600``:
 UDP stands in for the E62 radio and the budget is the radio's, 960 bytes/s).
-Its peak resident set size is the child's ``ru_maxrss`` from ``wait4``; its
-telemetry is the link's own byte meter (bytes per second of simulated time,
-mean and the fullest one-second window) from the run summary, checked against
-the bytes a socket here actually received.
+
+Its peak resident set is ``VmHWM`` of ``/proc/PID/status``, read every 10 ms
+while it runs (the high-water mark of the process image since its ``exec``).
+The child's ``ru_maxrss`` from ``wait4`` is kept too but is not the figure:
+Linux carries the parent's resident size into it through ``fork`` and ``exec``,
+so from a benchmark process that has grown it reads the benchmark's size.
+
+Its telemetry is the link's own byte meter (bytes per second of simulated
+time, mean and the fullest one-second window) from the run summary, checked
+against the bytes a socket here actually received.
 """
 from __future__ import annotations
 
@@ -40,6 +46,25 @@ def _drain(sock: socket.socket, stop: threading.Event, got: list[int]) -> None:
             return
 
 
+def _vm_hwm_kib(pid: int) -> int | None:
+    try:
+        with open(f"/proc/{pid}/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def _watch_hwm(pid: int, stop: threading.Event, peak: list[int | None]) -> None:
+    while not stop.is_set():
+        v = _vm_hwm_kib(pid)
+        if v is not None and (peak[0] is None or v > peak[0]):
+            peak[0] = v
+        stop.wait(0.01)
+
+
 def run_child(profile: str, duration_s: float, link: bool) -> dict[str, Any]:
     """Run ``caudal run`` as a child: its summary, ``ru_maxrss`` and the UDP bytes received."""
     cmd = [sys.executable, "-m", "tools.cli", "run", "--profile", profile, "--duration", f"{duration_s:g}",
@@ -56,9 +81,15 @@ def run_child(profile: str, duration_s: float, link: bool) -> dict[str, Any]:
     try:
         with tempfile.TemporaryFile() as err:
             p = subprocess.Popen(cmd, cwd=_REPO, stdout=subprocess.PIPE, stderr=err)
+            peak: list[int | None] = [None]
+            done = threading.Event()
+            watcher = threading.Thread(target=_watch_hwm, args=(p.pid, done, peak), daemon=True)
+            watcher.start()
             assert p.stdout is not None
             out = p.stdout.read()
             p.stdout.close()
+            done.set()
+            watcher.join(1.0)
             _, status, usage = os.wait4(p.pid, 0)
             p.returncode = os.waitstatus_to_exitcode(status)
             err.seek(0)
@@ -75,14 +106,20 @@ def run_child(profile: str, duration_s: float, link: bool) -> dict[str, Any]:
         summary = json.loads(out)
     except json.JSONDecodeError as exc:
         raise ChildRunError(f"'{' '.join(cmd[2:])}' printed no JSON summary ({exc})") from None
-    return {"summary": summary, "maxrss_kib": usage.ru_maxrss, "udp_rx_bytes": got[0],
+    if peak[0] is None:
+        raise ChildRunError(f"could not read VmHWM of the 'caudal run' process from /proc/{p.pid}/status")
+    return {"summary": summary, "vm_hwm_kib": peak[0], "ru_maxrss_kib": usage.ru_maxrss, "udp_rx_bytes": got[0],
             "cpu_s": round(usage.ru_utime + usage.ru_stime, 3)}
 
 
 def memory(profile: str, duration_s: float, link: bool) -> dict[str, Any]:
     r = run_child(profile, duration_s, link)
-    return {"profile": profile, "link": link, "duration_s": duration_s,
-            "maxrss_mib": round(r["maxrss_kib"] / 1024, 1), "child_cpu_s": r["cpu_s"]}
+    return {"profile": profile, "link": link, "duration_s": duration_s, **_memory_figures(r), "child_cpu_s": r["cpu_s"]}
+
+
+def _memory_figures(r: dict[str, Any]) -> dict[str, Any]:
+    return {"maxrss_mib": round(r["vm_hwm_kib"] / 1024, 1), "maxrss_source": "VmHWM of /proc/PID/status",
+            "ru_maxrss_mib_inherited": round(r["ru_maxrss_kib"] / 1024, 1)}
 
 
 def telemetry(duration_s: float) -> dict[str, Any]:
@@ -99,4 +136,4 @@ def telemetry(duration_s: float) -> dict[str, Any]:
             "fraction_mean": round(mean / link_bps, 4), "fraction_peak_1s": round(peak / link_bps, 4),
             "dropped_bytes": m.get("tx_dropped_bytes"), "link_budget_fraction_configured": m.get("budget_fraction"),
             "rates_hz": (m.get("plan") or {}).get("rates_hz"), "link_state": (m.get("link") or {}).get("state"),
-            "maxrss_mib": round(r["maxrss_kib"] / 1024, 1), "child_cpu_s": r["cpu_s"]}
+            **_memory_figures(r), "child_cpu_s": r["cpu_s"]}
