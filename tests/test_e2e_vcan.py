@@ -84,7 +84,7 @@ def _firmware_prefix() -> list[str]:
     to normal scheduling (it says so in the run summary); with a spare core nothing
     changes.
     """
-    if (os.cpu_count() or 1) > 1 or os.geteuid() != 0 or not shutil.which("setpriv"):
+    if not _one_cpu() or os.geteuid() != 0 or not shutil.which("setpriv"):
         return []
     return ["setpriv", "--bounding-set", "-sys_nice", "--inh-caps", "-sys_nice", "--"]
 
@@ -153,8 +153,38 @@ def _imu_stream(tap: Path) -> list[tuple[float, Angles]]:
     return out
 
 
+def _bus_reply_latency_ms(frames: list[can.Message]) -> list[float]:
+    """Request -> reply times in the capture, sorted. Both carry the same id and the motor answers
+    in order, so per id the frames alternate request, reply (the capture cannot tell who sent which)."""
+    waiting: dict[int, float] = {}
+    out = []
+    for m in frames:
+        t0 = waiting.pop(m.arbitration_id, None)
+        if t0 is None:
+            waiting[m.arbitration_id] = m.timestamp
+        else:
+            out.append((m.timestamp - t0) * 1e3)
+    return sorted(out) or [0.0]
+
+
+# On one CPU (the UML guest: Python 2-3 times slower, system calls ~100 times) the 1 kHz task
+# table needs more than the CPU has, the firmware skips most ticks and the swing shrinks with
+# the load of the host. There the firmware runs the same tasks on a 200 Hz tick (5 ms periods;
+# the servo and supervisor keep 10 ms), which it can carry. With 2+ CPUs: the defaults (1 kHz).
+SLOW_TABLE = """
+[scheduler]
+base_tick_hz = 200.0
+spin_us = 0
+""" + "".join(f"[tasks.{t}]\nperiod_ms = 5\n" for t in ("cpg", "ik", "imu_peduncle", "imu_fluke", "attack", "motor"))
+
+
+def _one_cpu() -> bool:
+    return (os.cpu_count() or 1) < 2
+
+
 def _sim_config(path: Path) -> Path:
-    path.write_text(f"[cpg]\namp_deg = {AMP_DEG}\ndir_deg = {DIR_DEG}\nfreq_hz = {FREQ_HZ}\n")
+    text = f"[cpg]\namp_deg = {AMP_DEG}\ndir_deg = {DIR_DEG}\nfreq_hz = {FREQ_HZ}\n"
+    path.write_text(text + (SLOW_TABLE if _one_cpu() else ""))
     return path
 
 
@@ -229,12 +259,15 @@ def test_firmware_and_sim_processes_over_vcan_and_ptys(tmp_path: Path, caudal: l
     assert not (d / "sim" / "sysfs").exists(), "the sim left its sysfs tree behind"
 
     # ---- zero lost CAN replies (both sides) ------------------------------------------------
+    frames = [m for m in can.LogReader(str(cap_path)) if not m.is_error_frame and m.arbitration_id & 0xF == MOTOR_ID]
     motor = summary["counters"]["motor"]
     emulated = sim_summary["device_counters"]["motor"]
+    on_bus = _bus_reply_latency_ms(frames)
     print(f"firmware ran {t_stop - t_start:.1f} s: motor {motor['sent']} requests, {motor['replies']} replies, "
-          f"{motor['lost_replies']} lost, latency p99 {motor['latency_us_p99']:.0f} us; "
+          f"{motor['lost_replies']} lost, latency p99 {motor['latency_us_p99']:.0f} us at the firmware's polls, "
+          f"{on_bus[len(on_bus) // 2]:.2f}/{on_bus[-1]:.2f} ms median/max on the bus; "
           f"skipped ticks: firmware {summary['skipped_ticks']}, sim {sim_summary['skipped_ticks']}")
-    assert motor["sent"] > 100 * (t_stop - t_start), motor  # commanded all along (a 2 ms task; slow guests skip ticks)
+    assert motor["sent"] > 50 * (t_stop - t_start), motor  # commanded all along (a 2 or 5 ms task; it may skip ticks)
     assert motor["lost_replies"] == 0, motor
     assert motor["late_replies"] == 0, motor
     assert emulated["requests"] == emulated["replies"] > 0, emulated
@@ -256,7 +289,6 @@ def test_firmware_and_sim_processes_over_vcan_and_ptys(tmp_path: Path, caudal: l
     assert summary["counters"]["imu_peduncle"]["config_verified"] is True
 
     # ---- motor off on the bus at the end (independent capture) -----------------------------
-    frames = [m for m in can.LogReader(str(cap_path)) if not m.is_error_frame and m.arbitration_id & 0xF == MOTOR_ID]
     cmds = [m.arbitration_id >> 4 for m in frames]
     assert cmds, f"the capture {cap_path} has no frames of motor {MOTOR_ID}"
     last_motion = max((i for i, c in enumerate(cmds) if c in MOTION), default=-1)

@@ -63,6 +63,8 @@ def test_dolphin_sim_serves_imus_on_ptys_and_the_servo_on_sysfs(tmp_path: Path, 
         assert os.readlink(ped.port).startswith("/dev/pts/")
         assert cfg.hal.can["motor"].interface == "virtual"
         assert "plant" not in (d / "config.toml").read_text()  # the plant's truth stays in the sim
+        from sim_hal.serve.memfs import memory_backed
+        assert memory_backed((d / "sysfs").resolve()) or not memory_backed(Path("/dev/shm"))  # on tmpfs, as sysfs
         # the firmware's own sysfs PWM driver against the sim's tree: 1800 us -> servo at +27 deg
         pwm = SysfsPwm("servo", cfg.hal.pwm["servo"])
         pwm.set_period_ns(20_000_000)
@@ -80,7 +82,6 @@ def test_dolphin_sim_serves_imus_on_ptys_and_the_servo_on_sysfs(tmp_path: Path, 
     # gamma1 = 300 us x 0.09 deg/us = 27 deg -> theta = r gamma1 cos(eps) / b (eq. 7), in the yaw plane
     want = 40.0 * 27.0 * math.cos(0.1232) / 46.3431
     yaw = samples[-1].yaw_deg
-    print(f"yaw {yaw:.2f} deg, expected {want:.2f}")
     assert abs(abs(yaw) - want) < 1.5, (yaw, want)
     summary = json.loads(out)
     assert summary["stop"] == "SIGTERM"
@@ -135,3 +136,27 @@ def test_sim_without_its_can_channel_says_how_to_get_it(tmp_path: Path, caudal: 
     assert r.returncode == 1
     assert "ip link add dev vcan0 type vcan" in r.stderr and ".ci/vcan-vm.sh" in r.stderr
     assert not (tmp_path / "s" / "config.toml").exists()
+
+
+def test_mfc_fish_firmware_process_drives_the_sim_through_sysfs(tmp_path: Path, caudal: list[str]) -> None:
+    """No CAN in the fish: firmware and sim are two processes on any Linux, through PWM and IIO files."""
+    d = tmp_path / "fish"
+    sim, _ = _start(caudal, "--profile", "mfc-fish", "--dir", str(d), "--json", stream="stderr")
+    try:
+        fw = subprocess.run([*caudal, "run", "--hal", "linux", "--config", str(d / "config.toml"), "--duration", "2",
+                             "--json", "--no-progress"], capture_output=True, text=True, timeout=60)
+        duty_us = {n: int((d / "sysfs/class/pwm/pwmchip0" / f"pwm{i}" / "duty_cycle").read_text()) / 1000
+                   for i, n in enumerate(("amp1", "amp2", "amp3", "amp4"))}
+    finally:
+        rc, out, _ = _stop(sim)
+    assert fw.returncode == 0, fw.stderr[-2000:]
+    summary = json.loads(fw.stdout)
+    assert summary["faults"] == [], summary["faults"]
+    assert summary["counters"]["strain"]["read_errors"] == 0
+    assert summary["actuators"]["amplifier"]["safe"] is True
+    sim_summary = json.loads(out)
+    assert rc == 0
+    for n in ("amp1", "amp2", "amp3", "amp4"):
+        assert sim_summary["sysfs_counters"][f"pwm:{n}"]["changes"] >= 10  # the drive reached the plant
+        assert sim_summary["sysfs_counters"][f"pwm:{n}"]["rejected"] == 0
+        assert abs(duty_us[n] - 1250.0) < 1.0  # after the safe stop: the 0 V pulse (SPEC §6), on the files

@@ -129,3 +129,14 @@ def test_firmware_config_round_trips_through_the_loader(tmp_path: Path) -> None:
     assert (tmp_path / "fw.toml").read_text().startswith("# header line\n")
     assert parse_config(table) == back
     tree.close()
+
+
+def test_the_tree_lives_in_memory_like_sysfs(tmp_path: Path) -> None:
+    from sim_hal.serve.memfs import fs_type, memory_backed, tree_home
+
+    assert fs_type(Path("/proc")) == "proc"
+    home = tree_home(tmp_path)
+    if memory_backed(tmp_path):
+        assert home == tmp_path / "sysfs"
+    elif memory_backed(Path("/dev/shm")):
+        assert memory_backed(home.parent.parent) and str(home).startswith("/dev/shm/caudal-sim-")

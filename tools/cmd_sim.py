@@ -55,6 +55,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", metavar="S", type=float, default=0.0, help="stop after S seconds (default 0 = until a signal)")
     p.add_argument("--realtime", action="store_true", help="ask for SCHED_FIFO and locked memory")
     p.add_argument("--priority", type=int, default=60, help="SCHED_FIFO priority with --realtime (default 60)")
+    p.add_argument("--sysfs-dir", metavar="DIR", type=Path, default=None,
+                   help="where the PWM/ADC tree goes (default DIR/sysfs; on a disk, /dev/shm behind a DIR/sysfs link)")
     p.add_argument("--tap", metavar="DIR", type=Path, default=None,
                    help="record every byte each serial device sends, timestamped, into DIR/<port>.bin (sim_hal/serve/tap.py reads it)")
     p.add_argument("--json", action="store_true",
@@ -95,7 +97,7 @@ def main(args: argparse.Namespace) -> int:
         cfg = load_config(args.config, profile=args.profile)
         opts = ServeOptions(directory=args.dir, config_path=args.write_config, can_interface=args.can_interface,
                             can_channel=args.can_channel, tick_hz=args.tick_hz, realtime=args.realtime,
-                            priority=args.priority, tap_dir=args.tap)
+                            priority=args.priority, tap_dir=args.tap, sysfs_dir=args.sysfs_dir)
         server = SimServer(cfg, opts)
     except (ConfigError, ValueError) as exc:
         print(f"caudal sim: invalid configuration: {exc}", file=sys.stderr)

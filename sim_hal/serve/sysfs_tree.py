@@ -21,7 +21,7 @@ first, then duty, then enable), where the plant sees it. Unlike the kernel, a fi
 cannot refuse a write: a duty cycle longer than the period is counted in
 ``rejected`` and ignored, as the kernel would refuse it (EINVAL). A write that
 lands while the file is being read can show as an empty file; that read is
-skipped (``torn_reads``) and the next tick sees the value.
+skipped (``torn_reads``) and the file is read again the next tick.
 
 ADC: :meth:`AdcFile.publish` writes the converter's raw count each tick through a
 temporary file and ``os.replace``, so the firmware never reads a half-written
@@ -42,6 +42,7 @@ log = logging.getLogger(__name__)
 
 PWM_SUBDIR = "class/pwm"
 IIO_SUBDIR = "bus/iio/devices"
+TREE_PARTS = ("class", "bus")  # what a tree puts at its root
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,7 +113,10 @@ class PwmFile:
         t = self.target
         for attr in ("period", "duty_cycle", "enable"):
             v = self._read(attr)
-            if v is None or v == self._seen[attr]:
+            if v is None:
+                self._next_poll_ns = now_ns  # caught mid-write: look again next tick
+                continue
+            if v == self._seen[attr]:
                 continue
             self._seen[attr] = v
             self.changes += 1
