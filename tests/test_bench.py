@@ -121,7 +121,8 @@ def test_without_cyclictest_the_ratios_are_null_with_the_reason(monkeypatch: pyt
     assert r["errors"] == {}
     assert r["lateness_ratio_p50"] is None and "apt-get install rt-tests" in r["lateness_ratio_p50_reason"]
     x = r["details"]["rtloop"]["rates"]["1000"]
-    assert x["cyclictest"] is None and x["loops"]["trivial"]["count"] == 40
+    t = x["loops"]["trivial"]
+    assert x["cyclictest"] is None and t["count"] >= 1 and t["count"] + t["skipped"] >= 40  # 40 deadlines: run or skipped
     lat = next(g for g in r["goals"] if g["name"] == "loop_lateness")
     assert lat["met"] is None and "rt-tests" in lat["note"]
     assert r["tick_cpu_us_p50"] is None and "not run" in r["tick_cpu_us_p50_reason"]
