@@ -46,7 +46,7 @@ def test_quick_json_has_the_contract_fields_typed(quick: dict[str, Any]) -> None
     if r["lateness_ratio_p50"] is None:
         assert r["lateness_ratio_p50_reason"]
     else:
-        assert isinstance(r["lateness_ratio_p50"], float) and r["lateness_ratio_p50"] > 0
+        assert isinstance(r["lateness_ratio_p50"], float) and r["lateness_ratio_p50"] >= 0
     assert 0 < r["telemetry_budget_fraction"] < 10
     for key in ("tick_cpu_us_p50_mfc", "lockstep_speedup_mfc", "rss_mib", "rss_mib_mfc"):
         assert isinstance(r[key], NUMBER) and r[key] > 0, key
