@@ -17,7 +17,8 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import replace
+from dataclasses import fields
+from operator import attrgetter
 from typing import Any, Literal
 
 import can
@@ -398,5 +399,14 @@ def _finite(name: str, x: float) -> float:
     return float(x)
 
 
+_STATE_FIELDS = tuple(f.name for f in fields(MotorState))
+_STATE_INDEX = {n: i for i, n in enumerate(_STATE_FIELDS)}
+_state_values = attrgetter(*_STATE_FIELDS)
+
+
 def _replace(s: MotorState, **kw: Any) -> MotorState:
-    return replace(s, **kw)
+    """``dataclasses.replace`` for the state, faster (a reply per motor period goes through here)."""
+    v = list(_state_values(s))
+    for name, value in kw.items():
+        v[_STATE_INDEX[name]] = value
+    return MotorState(*v)
