@@ -177,9 +177,12 @@ def breakdown(profile: str, seconds: float) -> dict[str, Any]:
     # the tasks' figures count from the start of the run (warm-up included): runs per tick of the whole run
     all_ticks = ticks + round(WARMUP_S * cfg.scheduler.base_tick_hz)
     per_task = {n: round(t["run_us_p50"] * t["runs"] / all_ticks, 2) for n, t in tasks.items()}
-    total = total_ns / ticks / 1e3
+    wrappers = 2 * len(devices) * clock_overhead_us()  # two clock reads around each device step
+    total = total_ns / ticks / 1e3 - wrappers
     return {"profile": profile, "ticks": ticks, "total_us_per_tick": round(total, 2),
             "devices_us_per_tick": devices, "tasks_us_per_tick_approx": per_task,
             "rest_us_per_tick": round(total - sum(devices.values()) - sum(per_task.values()), 2),
+            "wrapper_clock_reads_us_per_tick": round(wrappers, 2),
             "method": "devices: thread CPU time of each step(); tasks: the scheduler's run-time p50 x runs / ticks "
-                      "(wall clock); rest: the scheduler, hooks, timing wrappers and what p50 leaves out"}
+                      "(wall clock); rest: the scheduler, hooks and what p50 leaves out; the timing wrappers' own "
+                      "clock reads are taken out of the total"}
