@@ -77,7 +77,8 @@ class Codec:
         if values.keys() != layout.name_set:  # a value unknown to the layout, or one missing
             want = ", ".join(layout.names) or "no values"
             raise CodecError(f"{c.name} {what} takes {want}; got {', '.join(sorted(values)) or 'none'}")
-        raws = [_to_raw(c.name, f, values[f.name], r) for f, r in zip(layout.fields, layout.ranges)]
+        raws = [_to_raw(c.name, f, values[f.name], lo, hi, scale)
+                for f, (lo, hi), (_, scale) in zip(layout.fields, layout.ranges, layout.scales)]
         return Frame(self.protocol.arbitration_id(c.code, motor_id), layout.struct.pack(*raws))
 
     def _check_motor_id(self, motor_id: int) -> None:
@@ -113,25 +114,28 @@ class Codec:
         return Decoded(c.name, c.code, motor_id, values)
 
 
-def _to_raw(command: str, f: Field, value: Value, raw_range: tuple[int, int] | None = None) -> int:
-    lo, hi = f.raw_range if raw_range is None else raw_range
-    unit = f" {f.unit}" if f.unit else ""
+def _to_raw(command: str, f: Field, value: Value, lo: int, hi: int, scale: float | None) -> int:
+    """The raw integer of ``value`` for field ``f`` (``scale`` None: an integer field), range ``lo..hi``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise CodecError(f"{command}.{f.name} = {value!r} is not a number")
-    if f.integer:
+    if scale is None:
         if isinstance(value, float):
             if not value.is_integer():
-                raise CodecError(f"{command}.{f.name} = {value!r} must be a whole number{unit}")
+                raise CodecError(f"{command}.{f.name} = {value!r} must be a whole number{_unit(f)}")
             value = int(value)
         raw = value
     else:
         if not math.isfinite(value):
             raise CodecError(f"{command}.{f.name} = {value!r} is not finite")
-        raw = round(value / f.scale)
+        raw = round(value / scale)
     if not lo <= raw <= hi:
-        raise CodecError(f"{command}.{f.name} = {value!r}{unit} is outside "
-                         f"{_phys(f, lo)}..{_phys(f, hi)}{unit} (the {f.fmt!r} field's range)")
+        raise CodecError(f"{command}.{f.name} = {value!r}{_unit(f)} is outside "
+                         f"{_phys(f, lo)}..{_phys(f, hi)}{_unit(f)} (the {f.fmt!r} field's range)")
     return int(raw)
+
+
+def _unit(f: Field) -> str:
+    return f" {f.unit}" if f.unit else ""
 
 
 def _phys(f: Field, raw: int) -> str:
