@@ -117,3 +117,26 @@ def test_steering_refuses_what_the_cpg_would():
     assert slew.clamp(CpgCommand(amp_deg=30.0, freq_hz=9.0)).amp_deg == 20.0
     with pytest.raises(ValueError, match="rate"):
         SteerRates(amp_deg_per_s=0.0)
+
+
+# ---- bus errors that say how to fix them -------------------------------------------------------
+def test_bus_errors_say_how_to_fix_them():
+    import errno
+    import socket
+
+    from tools.jog.canbus import BusOpenError, BusSpec, _fix_for, open_bus
+
+    with pytest.raises(BusOpenError, match=r"no network interface 'vcan9'.*ip link add dev vcan9 type vcan.*vcan-vm"):
+        open_bus(BusSpec("socketcan", "vcan9"))
+    with pytest.raises(BusOpenError, match=r"no network interface 'can7'.*type can bitrate 500000"):
+        open_bus(BusSpec("socketcan", "can7", 500_000))
+    perm = _fix_for(BusSpec("slcan", "/dev/ttyACM0"), PermissionError(errno.EACCES, "Permission denied"))
+    assert "dialout" in perm and "sudo" in perm
+    assert "modprobe can can_raw" in _fix_for(BusSpec("socketcan", "can0"), OSError(errno.EAFNOSUPPORT, "x"))
+    with pytest.raises(BusOpenError, match="no usable interface 'nosuch'"):
+        open_bus(BusSpec("nosuch", "x"))
+    try:
+        socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW).close()
+    except OSError:  # this kernel has no SocketCAN: the real error, with its fix
+        with pytest.raises(BusOpenError, match="this kernel has no SocketCAN"):
+            open_bus(BusSpec("socketcan", "lo"))

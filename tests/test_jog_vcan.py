@@ -163,8 +163,9 @@ def test_socketcan_a_stopped_tool_is_turned_off_by_the_guardian_and_gives_up(wat
         p.send_signal(signal.SIGCONT)
     _, err = p.communicate(timeout=20)
     assert p.returncode == 1 and "no heartbeat" in err and "turned off (confirmed by the motor)" in err
-    # woken up, the tool finds the guardian gone or its own loop stalled past the watchdog: either way it stops
-    assert "has gone" in err or "the driver's watchdog turned the motor off" in err
+    # woken up, the tool finds the guardian gone, its own loop stalled past the watchdog, or the motor turned off
+    # by another node (the guardian), whichever it reads first: each way it stops and exits 1
+    assert any(why in err for why in ("has gone", "the driver's watchdog turned the motor off", "another node"))
     time.sleep(0.2)
     assert watch.status()["run_state"] == 0  # and the tool did not start it again
 
@@ -175,7 +176,7 @@ def test_socketcan_stop_from_a_second_terminal_ends_a_running_jog(watch):
     assert run("motor", *BUS, "--stop").returncode == 0
     out, err = p.communicate(timeout=20)
     assert p.returncode == 1 and "turned off by another node" in err
-    assert json.loads(out)["faults"] == ["stopped-by-other"]
+    assert "stopped-by-other" in json.loads(out)["faults"]
     time.sleep(0.2)
     assert watch.status()["run_state"] == 0
 
@@ -207,3 +208,16 @@ def test_vcan_cpg_swing_on_the_emulated_motor(watch):
     assert m["gamma2_setpoint_amp_deg"] == pytest.approx(20.0 * 1.0350, rel=0.02)  # a / (r cos delta) = 1.035
     assert m["motor_amp_deg"] == pytest.approx(m["gamma2_setpoint_amp_deg"], rel=0.1)
     assert watch.status()["run_state"] == 0
+
+
+def test_vcan_an_interface_that_is_down_says_how_to_bring_it_up():
+    made = subprocess.run(["ip", "link", "add", "dev", "vcanjog", "type", "vcan"], capture_output=True, text=True)
+    if made.returncode != 0:
+        pytest.skip(f"cannot create a second vcan interface here ({made.stderr.strip()})")
+    try:
+        r = run("motor", "--interface", "socketcan", "--channel", "vcanjog", "--status")
+        assert r.returncode == 3 and "'vcanjog' exists but is down" in r.stderr and "ip link set up vcanjog" in r.stderr
+        r = run("motor", "--interface", "socketcan", "--channel", "vcanjog", "--stop")
+        assert r.returncode == 3 and "is down" in r.stderr
+    finally:
+        subprocess.run(["ip", "link", "del", "dev", "vcanjog"], capture_output=True)

@@ -45,7 +45,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     if args.stop and not args.sim:  # first: nothing else is set up
-        from tools.jog.motor_actions import stop_now
+        from tools.jog.stop import stop_now
         return stop_now(args, resolve(args, strict=False))
     from drivers.htmotor.driver import HtMotor
     from tools.jog import motor_actions as acts

@@ -44,13 +44,14 @@ class Setup:
 def resolve(args: argparse.Namespace, *, strict: bool = True) -> Setup:
     """The bus and id from the options, the rest from the configuration (``strict=False``: defaults if unreadable)."""
     config = None
-    try:
-        from firmware_py.config import load_config
-        config = load_config(args.config)
-    except Exception as exc:  # noqa: BLE001 - --stop must not depend on the configuration being readable
-        if strict:
-            raise
-        print(f"caudal jog motor: configuration not read ({exc}); using the defaults", file=sys.stderr)
+    if strict or args.config is not None:  # --stop without --config: the built-in defaults, without loading anything
+        try:
+            from firmware_py.config import load_config
+            config = load_config(args.config)
+        except Exception as exc:  # noqa: BLE001 - --stop must not depend on the configuration being readable
+            if strict:
+                raise
+            print(f"caudal jog motor: configuration not read ({exc}); using the defaults", file=sys.stderr)
     port = config.hal.can.get("motor") if config is not None else None
     spec = BusSpec(args.interface or (port.interface if port else "socketcan"),
                    args.channel or (port.channel if port else "can0"),

@@ -9,12 +9,19 @@ that no reply came and what to check. Also the guardian's action.
 """
 from __future__ import annotations
 
+import argparse
+import sys
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import can
 
 from drivers.htmotor.codec import HT_CODEC, CodecError
+from drivers.htmotor.config import MotorConfig
+from tools.jog import EXIT_UNREACHABLE, JogError, emit
+from tools.jog.canbus import BusOpenError, open_bus, sending_fix
+from tools.jog.common import fmt
 
 OFF = "motor_off"
 
@@ -68,3 +75,36 @@ def send_motor_off(bus: can.BusABC, motor_id: int, *, tries: int = 3, reply_time
             return StopResult(sent, True, int(d.values["multi_turn_counts"]), float(d.values["speed_rpm"]),
                               round((time.monotonic() - t0) * 1e3, 3))
     return StopResult(sent, False, None, None, None)
+
+
+def stop_now(args: argparse.Namespace, setup: Any) -> int:
+    """Open the bus, send motor off, report whether the motor answered; 0 once the frame is out."""
+    spec, motor_id = setup.spec, setup.motor_id
+    try:
+        bus = open_bus(spec)
+    except BusOpenError as exc:
+        raise JogError(str(exc), EXIT_UNREACHABLE) from exc
+    try:
+        r = send_motor_off(bus, motor_id)
+    except StopSendError as exc:
+        raise JogError(f"could not send motor off on {spec} ({exc}): {sending_fix(spec, exc)}", EXIT_UNREACHABLE) from exc
+    finally:
+        bus.shutdown()
+    mcfg = setup.config.motor if setup.config is not None else MotorConfig()  # the built-in defaults
+    angle = speed = None
+    if r.confirmed:
+        angle = r.multi_turn_counts / mcfg.counts_per_output_deg
+        speed = (-1.0 if mcfg.invert else 1.0) * r.speed_motor_rpm / mcfg.gear_ratio
+    result = {"device": "motor", "action": "stop", "motor_id": motor_id, "interface": spec.interface,
+              "channel": spec.channel, "sent": r.sent, "confirmed": r.confirmed, "reply_ms": r.reply_ms,
+              "angle_deg": None if angle is None else round(angle, 3), "speed_rpm": None if speed is None else round(speed, 2),
+              "faults": [] if r.confirmed else ["silent"]}
+    if r.confirmed:
+        human = (f"motor id {motor_id} on {spec}: motor off, confirmed in {r.reply_ms:.1f} ms "
+                 f"(at {fmt(angle, '+.2f', ' deg')}, {fmt(speed, '+.1f', ' rpm')})")
+    else:
+        human = f"motor id {motor_id} on {spec}: motor off sent {r.sent} times"
+        print(f"caudal jog motor: no reply to motor off from motor id {motor_id} on {spec}: check the motor id, "
+              "the bitrate (1000 kbit/s by default), the CAN wiring and termination, and the motor's power", file=sys.stderr)
+    emit(result, args, human)
+    return 0
