@@ -75,13 +75,15 @@ def rt_rows(r: dict[str, Any]) -> list[Row]:
         c = x.get("cyclictest")
         if c is not None:
             rows.append([f"{rate} Hz", "cyclictest (C)", _n(c["p50"]), _n(c["p99"]), _n(c["p99_9"]), _n(c["max"]),
-                         _n(c["missed"]), "1", "—"])
+                         _n(c["missed"]), "1", "1", "—"])
         else:
-            rows.append([f"{rate} Hz", "cyclictest (C)", "—", "—", "—", "—", "—", "—", x.get("cyclictest_reason", "")])
+            rows.append([f"{rate} Hz", "cyclictest (C)", "—", "—", "—", "—", "—", "—", "—",
+                         x.get("cyclictest_reason", "")])
         for v, f in x["loops"].items():
             ratio = (x.get("ratios") or {}).get(v, {})
             rows.append([f"{rate} Hz", f"{names.get(v, v)} (spin {f['spin_us']} us)", _n(f["p50"]), _n(f["p99"]),
                          _n(f["p99_9"]), _n(f["max"]), _n(f["skipped"]), _n(ratio.get("p50"), 2),
+                         _n(ratio.get("p99"), 2),
                          _n(None if f["cpu_fraction"] is None else f["cpu_fraction"] * 100, 0) + " %"])
     return rows
 
@@ -163,7 +165,10 @@ def figure_rows(r: dict[str, Any]) -> list[Row]:
     return rows
 
 
-RT_HEAD = ["rate", "loop", "p50 us", "p99 us", "p99.9 us", "max us", "skipped", "p50 / C", "CPU"]
+RT_HEAD = ["rate", "loop", "p50 us", "p99 us", "p99.9 us", "max us", "skipped", "p50 / C", "p99 / C", "CPU"]
+RT_NOTE = ("lateness: the tick's first code (cyclictest: its wake-up) minus the deadline. skipped: deadlines our loop "
+           "dropped after falling a tick behind (late_policy skip); for cyclictest, wake-ups at least one interval "
+           "late. CPU: the loop's share of a core (the spin before each deadline is the MonotonicClock's design).")
 TICK_HEAD = ["profile", "what", "per tick (cycle mean, p50) us", "heaviest tick p50 us", "tick p50 us",
              "tick p99 us", "tick p99.9 us", "tick max us"]
 TASK_HEAD = ["profile", "task", "period ms", "run p50 us", "run p99 us", "budget us", "overruns"]
@@ -185,21 +190,27 @@ def _md_table(head: Row, rows: list[Row]) -> str:
     return "\n".join(out)
 
 
-def _sections(r: dict[str, Any]) -> list[tuple[str, Row, list[Row]]]:
+TICK_NOTE = ("cycle mean: the CPU time of a whole task-table cycle (10 ms: every row runs a whole number of "
+             "times) over its ticks, the median over cycles (the tick-CPU goal); heaviest tick: the p50 of the "
+             "tick of the cycle that runs the most rows; tick: every tick on its own (2 ms rows run on every "
+             "other tick, so this distribution has two humps).")
+Section = tuple[str, Row, list[Row], str]
+
+
+def _sections(r: dict[str, Any]) -> list[Section]:
     policy = (r["details"].get("rtloop") or {}).get("policy", "")
-    return [("goals", GOAL_HEAD, goal_rows(r)),
-            (f"real-time loop start lateness ({policy}), side by side with cyclictest", RT_HEAD, rt_rows(r)),
-            ("CPU time per tick (lockstep, thread CPU time; cycle = the task table's hyperperiod)", TICK_HEAD,
-             tick_rows(r)),
-            ("lockstep, parser, CAN, telemetry, memory", FIG_HEAD, figure_rows(r)),
+    return [("goals", GOAL_HEAD, goal_rows(r), ""),
+            (f"real-time loop start lateness ({policy}), side by side with cyclictest", RT_HEAD, rt_rows(r), RT_NOTE),
+            ("CPU time per tick (lockstep, thread CPU time)", TICK_HEAD, tick_rows(r), TICK_NOTE),
+            ("lockstep, parser, CAN, telemetry, memory", FIG_HEAD, figure_rows(r), ""),
             ("where a lockstep tick's CPU time goes (devices: thread CPU time; tasks: run-time p50 x runs per tick)",
-             WHERE_HEAD, where_rows(r)),
-            ("per task (scheduler's own run-time figures, wall clock)", TASK_HEAD, task_rows(r))]
+             WHERE_HEAD, where_rows(r), ""),
+            ("per task (scheduler's own run-time figures, wall clock)", TASK_HEAD, task_rows(r), "")]
 
 
 def text(r: dict[str, Any]) -> str:
     out = [f"caudal bench: {machine_line(r)}"]
-    for title, head, rows in _sections(r):
+    for title, head, rows, _ in _sections(r):
         if rows:
             out += ["", f"{title}:", _text_table(head, rows)]
     for part, err in r["errors"].items():
@@ -237,9 +248,11 @@ def markdown(r: dict[str, Any]) -> str:
                                 ["load average", f"{m.get('load_average_1min_start')} at start, "
                                                  f"{m.get('load_average_1min_end')} at end"],
                                 ["run", f"{'caudal bench --quick' if r['quick'] else 'caudal bench'}, {r['elapsed_s']} s"]])]
-    for title, head, rows in _sections(r):
+    for title, head, rows, note in _sections(r):
         if rows:
             out += ["", f"## {title[0].upper()}{title[1:]}", "", _md_table(head, rows)]
+            if note:
+                out += ["", note]
     if r["errors"]:
         out += ["", "## Parts that failed", ""] + [f"- {p}: {e}" for p, e in r["errors"].items()]
     return "\n".join(out) + "\n"
