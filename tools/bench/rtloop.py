@@ -120,8 +120,12 @@ def dolphin(rate_hz: float, ticks: int, spin_us: int, config: RobotConfig | None
 def set_fifo(priority: int | None) -> int | None:
     """Switch this process to SCHED_FIFO at ``priority`` (None: SCHED_OTHER); returns the old policy."""
     old = os.sched_getscheduler(0)
-    if priority is None:
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    else:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    try:
+        if priority is None:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        else:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as exc:
+        raise PermissionError(f"SCHED_FIFO at priority {priority} refused ({exc}): run as root or with "
+                              "CAP_SYS_NICE, or leave out --fifo") from None
     return old
