@@ -61,6 +61,8 @@ def _tickcpu(d: dict[str, Any]) -> dict[str, Any]:
         out[f"tick_cpu_us_per_tick_p99{suffix}"] = fw["per_tick"]["p99"]
         out[f"tick_cpu_us_heaviest_tick_p50{suffix}"] = fw["heaviest_tick_p50"]
         out[f"tick_cpu_with_sim_us_p50{suffix}"] = tot["hyperperiod_mean"]["p50"]
+    out["tick_cpu_definition"] = ("thread CPU time of the firmware's tasks (the simulator's devices excluded) per 1 ms "
+                                  "tick, averaged over each task-table cycle (10 ms), median over cycles")
     return out
 
 
