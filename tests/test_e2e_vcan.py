@@ -30,6 +30,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import can
@@ -62,15 +63,20 @@ pytestmark = [pytest.mark.vcan, pytest.mark.skipif(not socketcan_up(CHANNEL), re
     "or run under .ci/vcan-vm.sh (a User-Mode Linux guest with vcan)"))]
 
 
-def _run_dir(tmp_path: Path) -> Path:
+@pytest.fixture
+def run_dir(tmp_path: Path) -> Iterator[Path]:
     """tmpfs when there is one (/dev/shm): in a UML guest /tmp is the host's, through hostfs."""
     shm = Path("/dev/shm")
-    if shm.is_dir() and os.access(shm, os.W_OK):
-        d = shm / f"caudal-e2e-{os.getpid()}"
+    if not (shm.is_dir() and os.access(shm, os.W_OK)):
+        yield tmp_path
+        return
+    d = shm / f"caudal-e2e-{os.getpid()}"
+    shutil.rmtree(d, ignore_errors=True)
+    d.mkdir()
+    try:
+        yield d
+    finally:
         shutil.rmtree(d, ignore_errors=True)
-        d.mkdir()
-        return d
-    return tmp_path
 
 
 def _firmware_prefix() -> list[str]:
@@ -199,8 +205,8 @@ def _stop(proc: subprocess.Popen[str], timeout_s: float) -> tuple[int, str, str]
     return proc.returncode, out, err
 
 
-def test_firmware_and_sim_processes_over_vcan_and_ptys(tmp_path: Path, caudal: list[str]) -> None:
-    d = _run_dir(tmp_path)
+def test_firmware_and_sim_processes_over_vcan_and_ptys(run_dir: Path, caudal: list[str]) -> None:
+    d = run_dir
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     cap_path = d / "bus.log"
     cap = _capture(cap_path)

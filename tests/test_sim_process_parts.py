@@ -140,3 +140,21 @@ def test_the_tree_lives_in_memory_like_sysfs(tmp_path: Path) -> None:
         assert home == tmp_path / "sysfs"
     elif memory_backed(Path("/dev/shm")):
         assert memory_backed(home.parent.parent) and str(home).startswith("/dev/shm/caudal-sim-")
+
+
+def test_tree_place_never_wipes_a_directory_it_did_not_make(tmp_path: Path) -> None:
+    from sim_hal.serve.errors import SimServeError
+    from sim_hal.serve.memfs import TreePlace
+
+    mine = tmp_path / "data"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep me")
+    with pytest.raises(SimServeError, match="holds other files .*notes.txt"):
+        TreePlace(tmp_path / "sim", mine)
+    assert (mine / "notes.txt").read_text() == "keep me"
+    (tmp_path / "sim").mkdir(exist_ok=True)
+    place = TreePlace(tmp_path / "sim", tmp_path / "tree")
+    assert (tmp_path / "sim" / "sysfs").resolve() == (tmp_path / "tree").resolve()
+    (place.root / "class").mkdir()
+    place.release()
+    assert not os.path.lexists(tmp_path / "sim" / "sysfs") and not (tmp_path / "tree").exists()

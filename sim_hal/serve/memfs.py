@@ -10,7 +10,11 @@ none of that. So when ``--dir`` is on a disk, the tree goes to ``/dev/shm`` and
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
+
+from sim_hal.serve.errors import SimServeError
+from sim_hal.serve.sysfs_tree import TREE_PARTS
 
 MEMORY_FS = {"tmpfs", "ramfs"}
 
@@ -45,3 +49,44 @@ def tree_home(directory: Path) -> Path:
     if shm.is_dir() and os.access(shm, os.W_OK) and memory_backed(shm):
         return shm / f"caudal-sim-{os.getpid()}" / "sysfs"
     return directory / "sysfs"  # no tmpfs at all: it works, slower
+
+
+def remove_tree(root: Path) -> None:
+    """Remove what a tree put in ``root`` (its ``class`` and ``bus`` parts), nothing else."""
+    for part in TREE_PARTS:
+        shutil.rmtree(root / part, ignore_errors=True)
+    for tmp in root.glob(".*.tmp"):
+        tmp.unlink(missing_ok=True)
+
+
+class TreePlace:
+    """The directory of one sim's tree, with the ``DIR/sysfs`` link to it when it is elsewhere."""
+
+    def __init__(self, directory: Path, sysfs_dir: Path | None) -> None:
+        self.link = directory / "sysfs"
+        if self.link.is_symlink():
+            self.link.unlink()  # a previous sim's (the caller holds DIR's lock: it is not running)
+        elif self.link.exists():
+            shutil.rmtree(self.link)
+        self.root = sysfs_dir or tree_home(directory)
+        if self.root.exists():
+            extra = set(os.listdir(self.root)) - set(TREE_PARTS)
+            if extra:
+                raise SimServeError(f"{self.root} holds other files ({', '.join(sorted(extra))}); give --sysfs-dir "
+                                    "a new or empty directory")
+            remove_tree(self.root)
+        self.root.mkdir(parents=True, exist_ok=True)
+        self._made = self.root.parent if sysfs_dir is None and self.root != self.link else None
+        if self.root != self.link:
+            self.link.symlink_to(self.root, target_is_directory=True)
+
+    def release(self) -> None:
+        remove_tree(self.root)
+        for d in (self.root, self._made):  # only if empty: /dev/shm/caudal-sim-PID/sysfs, then its parent
+            try:
+                if d is not None:
+                    d.rmdir()
+            except OSError:
+                pass
+        if self.link.is_symlink():
+            self.link.unlink()

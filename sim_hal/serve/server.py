@@ -27,7 +27,6 @@ import fcntl
 import logging
 import os
 import select
-import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -39,20 +38,17 @@ import can
 from firmware_py.config import RobotConfig
 from firmware_py.stats import LogHistogram
 from hal.clock import RealtimeSetup, enable_realtime
+from sim_hal.serve.errors import SimServeError
 from sim_hal.serve.firmware_config import firmware_table, write_config
-from sim_hal.serve.memfs import tree_home
+from sim_hal.serve.memfs import TreePlace
 from sim_hal.serve.pty_bridge import PtyBridge
-from sim_hal.serve.sysfs_tree import TREE_PARTS, SysfsTree
+from sim_hal.serve.sysfs_tree import SysfsTree
 from sim_hal.world import SimWorld
 
 log = logging.getLogger(__name__)
 
 DEFAULT_DIR = Path("/tmp/caudal-sim")
 HOUSEKEEPING_NS = 50_000_000  # baud-rate follow-up and unread-backlog check of the ptys
-
-
-class SimServeError(Exception):
-    """The simulator cannot start; the message says what to do."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,7 +83,7 @@ class SimServer:
         self._lock_fd = self._lock()
         self.bridges: dict[str, PtyBridge] = {}
         self.tree: SysfsTree | None = None
-        self._made_tree_dir: Path | None = None
+        self.place: TreePlace | None = None
         try:
             self.world = SimWorld(config, realtime=True, can_interface=opts.can_interface,
                                   can_channel=opts.can_channel)
@@ -135,32 +131,13 @@ class SimServer:
             links[name] = (bridge.link, cfg.baud if cfg is not None else int(cable.baudrate))
         pwms = {n: ports.pwm(n) for n in ports.names("pwm")}
         adcs = {n: ports.adc(n) for n in ports.names("adc")}
-        self.tree = SysfsTree(self._tree_root(), pwms, adcs)
+        self.place = TreePlace(self.dir, self.opts.sysfs_dir)
+        self.tree = SysfsTree(self.place.root, pwms, adcs)
         self._tick(time.monotonic_ns())  # the plants' first outputs are in the files before anyone can look
         table = firmware_table(self.config, ports.names("can"), self.opts.can_interface, self.opts.can_channel,
                                links, self.tree.pwm_locations, self.tree.adc_locations)
         write_config(self.config_path, table, f"written by caudal sim (pid {os.getpid()}) for the firmware:\n"
                      f"  caudal run --hal linux --config {self.config_path}")
-
-    def _tree_root(self) -> Path:
-        """The tree's directory: ``--sysfs-dir``, else DIR/sysfs, on tmpfs (``/dev/shm`` behind a link)."""
-        link = self.dir / "sysfs"
-        if link.is_symlink():
-            link.unlink()  # a previous sim's (we hold the lock: it is not running)
-        elif link.exists():
-            shutil.rmtree(link)
-        root = self.opts.sysfs_dir or tree_home(self.dir)
-        if root.exists():
-            extra = set(os.listdir(root)) - set(TREE_PARTS)
-            if extra:
-                raise SimServeError(f"{root} holds other files ({', '.join(sorted(extra))}); give --sysfs-dir "
-                                    "a new or empty directory")
-            _remove_tree(root)
-        root.mkdir(parents=True, exist_ok=True)
-        if root != link:
-            link.symlink_to(root, target_is_directory=True)
-            self._made_tree_dir = root if self.opts.sysfs_dir is None else None
-        return root
 
     def describe(self) -> dict[str, Any]:
         """What is served where: for the start-up banner and the summary."""
@@ -279,25 +256,9 @@ class SimServer:
             world.close()
         if self.tree is not None:
             self.tree.close()
-            _remove_tree(self.tree.root)
-            for d in (self.tree.root, self._made_tree_dir.parent if self._made_tree_dir else None):
-                try:
-                    if d is not None:
-                        d.rmdir()  # only if empty: /dev/shm/caudal-sim-PID/sysfs, then its parent
-                except OSError:
-                    pass
-            link = self.dir / "sysfs"
-            if link.is_symlink():
-                link.unlink()
+        if self.place is not None:
+            self.place.release()
         self._unlock()
-
-
-def _remove_tree(root: Path) -> None:
-    """Remove what a tree put in ``root`` (its ``class`` and ``bus`` parts), nothing else."""
-    for part in TREE_PARTS:
-        shutil.rmtree(root / part, ignore_errors=True)
-    for tmp in root.glob(".*.tmp"):
-        tmp.unlink(missing_ok=True)
 
 
 def _reply_latency_ns(device: Any) -> int:
