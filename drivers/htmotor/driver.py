@@ -17,8 +17,6 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import fields
-from operator import attrgetter
 from typing import Any, Literal
 
 import can
@@ -28,7 +26,7 @@ from drivers.htmotor.codec import HT_CODEC, Codec, CodecError
 from drivers.htmotor.config import MotorConfig
 from drivers.htmotor.replies import ReplyTracker
 from drivers.htmotor.state import (DriverFault, MotorBusError, MotorCommandError, MotorNotAnsweringError,
-                                   MotorState, MotorStateError, Reply)
+                                   MotorState, MotorStateError, Reply, replace_state)
 
 log = logging.getLogger(__name__)
 
@@ -399,14 +397,5 @@ def _finite(name: str, x: float) -> float:
     return float(x)
 
 
-_STATE_FIELDS = tuple(f.name for f in fields(MotorState))
-_STATE_INDEX = {n: i for i, n in enumerate(_STATE_FIELDS)}
-_state_values = attrgetter(*_STATE_FIELDS)
-
-
 def _replace(s: MotorState, **kw: Any) -> MotorState:
-    """``dataclasses.replace`` for the state, faster (a reply per motor period goes through here)."""
-    v = list(_state_values(s))
-    for name, value in kw.items():
-        v[_STATE_INDEX[name]] = value
-    return MotorState(*v)
+    return replace_state(s, **kw)
