@@ -8,7 +8,9 @@ What it shows, for at least 5 s of real time (the firmware runs ``RUN_S``):
   reports over the pty (the bytes the sim put on the line, timestamped, decoded
   with the JY901 parser): yaw component xi1 = theta cos(phi) and pitch component
   xi2 = theta sin(phi), each fitted with a sinusoid over the last ``WINDOW_S`` before
-  the stop. Amplitude within ``AMP_TOL_DEG``, frequency within ``FREQ_TOL_HZ``. The
+  the stop. Amplitude within ``AMP_TOL_DEG`` of the command as the plant's true tendon
+  offsets turn it (the firmware's nominal b, a differ from the plant's on purpose),
+  frequency within ``FREQ_TOL_HZ``. The
   motor carries xi2 (over CAN), the servo xi1 (over sysfs PWM): both paths are tested;
 * zero lost CAN replies (the firmware's count, at its 10 ms reply timeout), and
   every request the emulated motor took was answered (the sim's count);
@@ -39,6 +41,8 @@ import pytest
 
 from drivers.jy901.parser import Jy901Parser
 from drivers.jy901.samples import Angles
+from firmware_py.config.control import KinematicsConfig
+from sim_hal.plant.tail import TailPlantConfig
 from sim_hal.serve.socketcan import socketcan_up
 from sim_hal.serve.tap import read_tap
 
@@ -48,7 +52,7 @@ WINDOW_S = 4.0       # the fit window ends at the SIGTERM: the tail has swung fo
 AMP_DEG = 30.0
 DIR_DEG = 45.0       # both actuators: motor (pitch, CAN) and servo (yaw, PWM)
 FREQ_HZ = 1.0
-AMP_TOL_DEG = 3.0    # per component, of A cos/sin(dir) = 21.2 deg: 14 %
+AMP_TOL_DEG = 2.5    # per component, of about 21 deg (12 %): seen within 0.2 deg, 1.8 deg with the host loaded
 FREQ_TOL_HZ = 0.05
 SIM_TICK_HZ = 250    # the plants are slow (servo 10 ms, joint 1.5 Hz), the IMUs send at 200 Hz, CAN wakes the sim
 MOTOR_ID = 1
@@ -284,11 +288,14 @@ def test_firmware_and_sim_processes_over_vcan_and_ptys(run_dir: Path, caudal: li
               if t_stop - WINDOW_S <= t <= t_stop - 0.02]
     assert len(stream) > 50 * WINDOW_S, f"only {len(stream)} angle samples in the last {WINDOW_S} s"
     t, xi1, xi2 = _components(stream)
-    want1 = AMP_DEG * math.cos(math.radians(DIR_DEG))
-    want2 = AMP_DEG * math.sin(math.radians(DIR_DEG))
+    # the firmware maps the command to drive angles with its nominal b, a; the tail answers with the
+    # plant's true ones (they differ on purpose, for identification): xi_true = xi_cmd * nominal / true
+    nominal, true = KinematicsConfig(), TailPlantConfig()
+    want1 = AMP_DEG * math.cos(math.radians(DIR_DEG)) * nominal.b_mm / true.b_mm
+    want2 = AMP_DEG * math.sin(math.radians(DIR_DEG)) * nominal.a_mm / true.a_mm
     (a1, f1), (a2, f2) = _fit(t, xi1), _fit(t, xi2)
-    print(f"IMU: yaw component {a1:.2f} deg at {f1:.3f} Hz (commanded {want1:.2f}), pitch component {a2:.2f} deg "
-          f"at {f2:.3f} Hz (commanded {want2:.2f}); {len(stream)} samples")
+    print(f"IMU: yaw component {a1:.2f} deg at {f1:.3f} Hz (expected {want1:.2f}), pitch component {a2:.2f} deg "
+          f"at {f2:.3f} Hz (expected {want2:.2f}); {len(stream)} samples")
     assert abs(a1 - want1) <= AMP_TOL_DEG, (a1, want1)
     assert abs(a2 - want2) <= AMP_TOL_DEG, (a2, want2)
     assert abs(f1 - FREQ_HZ) <= FREQ_TOL_HZ and abs(f2 - FREQ_HZ) <= FREQ_TOL_HZ, (f1, f2)

@@ -21,6 +21,7 @@ from drivers.jy901.samples import Angles
 from firmware_py.config import load_config
 from hal.linux.iio_adc import IioAdc
 from hal.linux.sysfs_pwm import SysfsPwm
+from sim_hal.plant.tail import TailPlantConfig
 
 
 def _start(caudal: list[str], *args: str, stream: str = "stdout") -> tuple[subprocess.Popen[str], list[str]]:
@@ -79,10 +80,11 @@ def test_dolphin_sim_serves_imus_on_ptys_and_the_servo_on_sysfs(tmp_path: Path, 
     assert rc == 0
     assert any("imu_peduncle" in line and "/dev/pts/" in line for line in banner), banner  # --json: on stderr
     assert samples, "no angle frame from the peduncle IMU over its pty"
-    # gamma1 = 300 us x 0.09 deg/us = 27 deg -> theta = r gamma1 cos(eps) / b (eq. 7), in the yaw plane
-    want = 40.0 * 27.0 * math.cos(0.1232) / 46.3431
+    # gamma1 = 300 us x 0.09 deg/us = 27 deg -> theta = r gamma1 cos(eps) / b (eq. 7, the plant's true b)
+    tail = TailPlantConfig()
+    want = tail.r_mm * 27.0 * math.cos(tail.eps_rad) / tail.b_mm
     yaw = samples[-1].yaw_deg
-    assert abs(abs(yaw) - want) < 1.5, (yaw, want)
+    assert abs(abs(yaw) - want) < 0.5, (yaw, want)
     summary = json.loads(out)
     assert summary["stop"] == "SIGTERM"
     assert summary["sysfs_counters"]["pwm:servo"]["changes"] >= 2
