@@ -48,7 +48,8 @@ from sim_hal.serve.tap import read_tap
 
 CHANNEL = "vcan0"
 RUN_S = 7.0          # firmware real time before SIGTERM (>= 5 s asked)
-WINDOW_S = 4.0       # the fit window ends at the SIGTERM: the tail has swung for >= 3 s before it
+SWING_S = 6.0        # ... of which at least this long after its first motion command
+WINDOW_S = 4.0       # the fit window ends at the SIGTERM: the tail has swung for >= 2 s before it
 AMP_DEG = 30.0
 DIR_DEG = 45.0       # both actuators: motor (pitch, CAN) and servo (yaw, PWM)
 FREQ_HZ = 1.0
@@ -179,17 +180,30 @@ def _bus_reply_latency_ms(frames: list[can.Message]) -> list[float]:
 
 # On one CPU (the UML guest: Python 2-3 times slower, system calls ~100 times) the 1 kHz task
 # table needs more than the CPU has, the firmware skips most ticks and the swing shrinks with
-# the load of the host. There the firmware runs the same tasks on a 200 Hz tick (5 ms periods;
-# the servo and supervisor keep 10 ms), which it can carry. With 2+ CPUs: the defaults (1 kHz).
+# the load of the host. There the firmware runs the same tasks on a 100 Hz tick (10 ms periods,
+# the servo's and supervisor's own), which leaves it headroom when the host is busy (a 200 Hz
+# table lost 2 deg of swing in one of 8 runs on a loaded host). With 2+ CPUs: the defaults (1 kHz).
 SLOW_TABLE = """
 [scheduler]
-base_tick_hz = 200.0
+base_tick_hz = 100.0
 spin_us = 0
-""" + "".join(f"[tasks.{t}]\nperiod_ms = 5\n" for t in ("cpg", "ik", "imu_peduncle", "imu_fluke", "attack", "motor"))
+""" + "".join(f"[tasks.{t}]\nperiod_ms = 10\n" for t in ("cpg", "ik", "imu_peduncle", "imu_fluke", "attack", "motor"))
 
 
 def _one_cpu() -> bool:
     return (os.cpu_count() or 1) < 2
+
+
+def _first_motion_command(timeout_s: float) -> float:
+    """When the firmware's first position command to the motor is on the bus (monotonic s)."""
+    pos = (0x55 << 4) | MOTOR_ID
+    bus = can.Bus(interface="socketcan", channel=CHANNEL, can_filters=[{"can_id": pos, "can_mask": 0x7FF}])
+    try:
+        msg = bus.recv(timeout=timeout_s)
+    finally:
+        bus.shutdown()
+    assert msg is not None, f"no position command from the firmware within {timeout_s} s"
+    return time.monotonic()
 
 
 def _sim_config(path: Path) -> Path:
@@ -239,7 +253,8 @@ def test_firmware_and_sim_processes_over_vcan_and_ptys(run_dir: Path, caudal: li
                               stdout=subprocess.PIPE, stderr=fw_log, text=True, env=env)
         fw_log.close()
         t_start = time.monotonic()
-        time.sleep(RUN_S)
+        t_swing = _first_motion_command(timeout_s=60)  # start-up (imports, IMU set-up) is not swing time
+        time.sleep(max(0.0, RUN_S - (time.monotonic() - t_start), SWING_S - (time.monotonic() - t_swing)))
         assert fw.poll() is None, f"the firmware stopped by itself: {fw.communicate()}"
         t_stop = time.monotonic()
         fw_rc, fw_out, _ = _stop(fw, 30)
@@ -273,7 +288,7 @@ def test_firmware_and_sim_processes_over_vcan_and_ptys(run_dir: Path, caudal: li
     motor = summary["counters"]["motor"]
     emulated = sim_summary["device_counters"]["motor"]
     on_bus = _bus_reply_latency_ms(frames)
-    print(f"firmware ran {t_stop - t_start:.1f} s: motor {motor['sent']} requests, {motor['replies']} replies, "
+    print(f"firmware ran {t_stop - t_start:.1f} s ({t_stop - t_swing:.1f} s swinging): motor {motor['sent']} requests, {motor['replies']} replies, "
           f"{motor['lost_replies']} lost, latency p99 {motor['latency_us_p99']:.0f} us at the firmware's polls, "
           f"{on_bus[len(on_bus) // 2]:.2f}/{on_bus[-1]:.2f} ms median/max on the bus; "
           f"skipped ticks: firmware {summary['skipped_ticks']}, sim {sim_summary['skipped_ticks']}")
