@@ -29,5 +29,10 @@ if [[ ! -x $VENV/bin/python ]]; then
 fi
 if [[ ! -f $stamp || pyproject.toml -nt $stamp ]]; then
   "$VENV/bin/python" -m pip install -q --disable-pip-version-check -e "$spec"
+  if [[ $extras == *test* ]]; then
+    # MAVProxy as a real ground station in the tests: headless it needs only pymavlink and
+    # pyserial; its declared dependencies would pull opencv and vtk, hence --no-deps.
+    "$VENV/bin/python" -m pip install -q --disable-pip-version-check --no-deps "mavproxy>=1.8"
+  fi
   touch "$stamp"
 fi
