@@ -77,7 +77,8 @@ def test_ctrl_c_stops_the_swing_at_once_motor_off():
     p = subprocess.Popen([sys.executable, "-m", "tools.cli", "jog", "cpg", "--sim", "--freq-hz", "1", "--amp-deg", "20",
                           "--dir-deg", "90", "--for", "60", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, stdin=subprocess.DEVNULL)
-    time.sleep(2.5)
+    assert "swinging 1 Hz, 20 deg at 90 deg" in p.stderr.readline()
+    time.sleep(1.5)
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=30)
     assert p.returncode == 130 and "motor off" in err

@@ -283,7 +283,8 @@ def test_the_guardian_acts_on_a_missing_heartbeat_and_not_after_a_release():
 def test_ctrl_c_and_sigterm_turn_the_motor_off_before_exit(sig):
     p = subprocess.Popen([sys.executable, "-m", "tools.cli", "jog", "motor", "--sim", "--speed", "20rpm", "--json"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(1.5)
+    assert "running at +20 rpm until Ctrl-C" in p.stderr.readline()
+    time.sleep(0.3)
     p.send_signal(sig)
     out, err = p.communicate(timeout=20)
     assert p.returncode == 130, err

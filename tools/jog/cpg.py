@@ -115,6 +115,10 @@ def main(args: argparse.Namespace) -> int:
         link.guardian = start_guardian(args, spec, mcfg.motor_id)
         swing = Swing(config, cpg_cfg, link, servo, CommandSlew(replace(target, amp_deg=0.0, bias1_deg=0.0, bias2_deg=0.0),
                                                                    target, limits, rates))
+        if not interactive:
+            print(f"caudal jog cpg: swinging {target.freq_hz:g} Hz, {target.amp_deg:g} deg at {target.dir_deg:g} deg "
+                  f"({'for %g s' % args.duration if args.duration is not None else 'until Ctrl-C'}; Ctrl-C stops at once)",
+                  file=sys.stderr, flush=True)
         with interrupts_stop():
             try:
                 until = _run_keys(swing) if interactive else _run_for(swing, args.duration)

@@ -182,6 +182,8 @@ def _move(args: argparse.Namespace, link: MotorLink, target: float) -> dict[str,
 
 def _run_speed(args: argparse.Namespace, link: MotorLink) -> dict[str, Any]:
     link.run_speed(args.speed)
+    until = f"for {args.duration:g} s" if args.duration is not None else "until Ctrl-C"
+    print(f"caudal jog motor: running at {args.speed:+g} rpm {until}", file=sys.stderr, flush=True)
     t0 = time.monotonic()
     t_next = t0
     while args.duration is None or time.monotonic() - t0 < args.duration:
