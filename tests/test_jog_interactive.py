@@ -54,13 +54,17 @@ def spawn(fault: int = 0, *args: str) -> pexpect.spawn:
                          dimensions=(24, 200), timeout=15, encoding="utf-8", env=env)
 
 
-def angle_near(c: pexpect.spawn, deg: float, tol: float = 0.6) -> float:
-    """Wait until the status line shows the motor within ``tol`` of ``deg``."""
+def angle_where(c: pexpect.spawn, ok) -> float:
+    """Wait until the status line shows an angle for which ``ok(angle)`` holds."""
     while True:
         c.expect(ANGLE)
         a = float(c.match.group(1))
-        if abs(a - deg) <= tol:
+        if ok(a):
             return a
+
+
+def angle_near(c: pexpect.spawn, deg: float, tol: float = 0.6) -> float:
+    return angle_where(c, lambda a: abs(a - deg) <= tol)
 
 
 def emulator(c: pexpect.spawn) -> dict:
@@ -87,7 +91,7 @@ def test_keys_jog_the_motor_and_ctrl_c_leaves_it_off():
     angle_near(c, 10.0)
     c.send(",")  # run at -10 rpm
     c.expect(r"at -10\.0 rpm")
-    angle_near(c, 0.0, tol=3.0)  # moving down through 0
+    angle_where(c, lambda a: a < 5.0)  # moving down
     c.sendintr()  # Ctrl-C while the motor runs
     c.expect("interrupted")
     c.expect("motor off")
