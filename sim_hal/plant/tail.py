@@ -140,33 +140,39 @@ class TailPlant:
         """Integrate the passive joint up to ``now_ns`` (drive angles held since the last call)."""
         if self._t_ns is None:
             self._t_ns = now_ns
-            self._update_orientations(0)
+            self._update_orientations(0, self.joint_deg())
             return
         dt_total = now_ns - self._t_ns
         if dt_total <= 0:
             return
-        theta, phi = self.joint_deg()
-        xi = (theta * math.cos(math.radians(phi)), theta * math.sin(math.radians(phi)))
+        theta, phi = joint = self.joint_deg()
+        x0, x1 = theta * math.cos(math.radians(phi)), theta * math.sin(math.radians(phi))
         wn2, c = self._wn * self._wn, 2.0 * self._zeta * self._wn
+        beta, beta_dot = self._beta, self._beta_dot
+        b0, b1 = beta
+        v0, v1 = beta_dot
+        step = self._step_ns
         left = dt_total
-        while left > 0:
-            h = min(left, self._step_ns) / 1e9
-            for k in (0, 1):
-                self._beta_dot[k] += h * (wn2 * (xi[k] - self._beta[k]) - c * self._beta_dot[k])
-                self._beta[k] += h * self._beta_dot[k]
-            left -= self._step_ns
+        while left > 0:  # the two components are independent: one loop on local variables
+            h = min(left, step) / 1e9
+            v0 += h * (wn2 * (x0 - b0) - c * v0)
+            b0 += h * v0
+            v1 += h * (wn2 * (x1 - b1) - c * v1)
+            b1 += h * v1
+            left -= step
+        beta[0], beta[1] = b0, b1
+        beta_dot[0], beta_dot[1] = v0, v1
         self._t_ns = now_ns
-        self._update_orientations(dt_total)
+        self._update_orientations(dt_total, joint)
 
-    def _update_orientations(self, dt_ns: int) -> None:
-        theta, phi = self.joint_deg()
+    def _update_orientations(self, dt_ns: int, joint: tuple[float, float] | None = None) -> None:
+        theta, phi = self.joint_deg() if joint is None else joint
         by, bz = self._beta
-        new = {"peduncle": rotation(math.radians(theta), math.radians(phi)),
-               "fluke": rotation(math.radians(math.hypot(by, bz)), math.atan2(bz, by))}
-        for w, r in new.items():
+        k = math.degrees(1.0) * 1e9 / dt_ns if dt_ns > 0 else 0.0
+        for w, r in (("peduncle", rotation(math.radians(theta), math.radians(phi))),
+                     ("fluke", rotation(math.radians(math.hypot(by, bz)), math.atan2(bz, by)))):
             if dt_ns > 0:
                 m = imu_pose.matmul(imu_pose.transpose(self._r[w]), r)
-                k = math.degrees(1.0) * 1e9 / dt_ns
                 self._omega[w] = (0.5 * (m[2][1] - m[1][2]) * k, 0.5 * (m[0][2] - m[2][0]) * k,
                                   0.5 * (m[1][0] - m[0][1]) * k)
             self._r[w] = r
@@ -198,9 +204,14 @@ class TailPlant:
         noisy = imu_pose.matrix_from_euler_deg(roll, pitch, yaw)
         e = imu_pose.euler_deg_from_matrix(noisy)  # back in range after the noise
         sr, sg = cfg.rate_noise_dps, cfg.accel_noise_g
-        w = self._omega[which]
-        rates = tuple(v + (g(0.0, sr) if sr else 0.0) for v in w)
-        accel = tuple(noisy[2][i] + (g(0.0, sg) if sg else 0.0) for i in range(3))
-        mag = tuple(round(sum(noisy[j][i] * _EARTH_FIELD[j] for j in range(3))) for i in range(3))
+        w0, w1, w2 = self._omega[which]
+        # written out, in the same order of noise draws and of additions as the generator forms
+        rates = (w0 + (g(0.0, sr) if sr else 0.0), w1 + (g(0.0, sr) if sr else 0.0), w2 + (g(0.0, sr) if sr else 0.0))
+        n0, n1, n2 = noisy
+        accel = (n2[0] + (g(0.0, sg) if sg else 0.0), n2[1] + (g(0.0, sg) if sg else 0.0),
+                 n2[2] + (g(0.0, sg) if sg else 0.0))
+        e0, e1, e2 = _EARTH_FIELD
+        mag = (round(0 + n0[0] * e0 + n1[0] * e1 + n2[0] * e2), round(0 + n0[1] * e0 + n1[1] * e1 + n2[1] * e2),
+               round(0 + n0[2] * e0 + n1[2] * e1 + n2[2] * e2))
         return ImuMeasurement(e[0], e[1], e[2], imu_pose.quaternion_from_matrix(noisy),
                               rates, accel, mag)  # type: ignore[arg-type]
