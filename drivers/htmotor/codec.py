@@ -60,6 +60,7 @@ class Codec:
         bo = protocol.byte_order
         self._req = {c.code: _Layout(c.request, bo) for c in protocol.commands}
         self._rep = {c.code: _Layout(c.reply, bo) for c in protocol.commands}
+        self._ids: dict[int, tuple[Command, int] | None] = {}  # arbitration id -> command_of (the table is frozen)
 
     # ---- encoding ------------------------------------------------------------
     def encode_request(self, command: str, motor_id: int, **values: Value) -> Frame:
@@ -89,9 +90,16 @@ class Codec:
     # ---- decoding ------------------------------------------------------------
     def command_of(self, arbitration_id: int) -> tuple[Command, int] | None:
         """(command, motor id) of an id in this protocol, or None."""
+        try:
+            return self._ids[arbitration_id]
+        except KeyError:
+            pass
         code, motor_id = self.protocol.split_id(arbitration_id)
         c = self.protocol.by_code(code)
-        return None if c is None else (c, motor_id)
+        found = None if c is None else (c, motor_id)
+        if len(self._ids) < 4096:  # 11-bit ids: 2048 at most; extended ids are not cached past the bound
+            self._ids[arbitration_id] = found
+        return found
 
     def decode_request(self, arbitration_id: int, data: bytes) -> Decoded:
         return self._decode(arbitration_id, data, self._req, "request")
