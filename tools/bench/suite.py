@@ -124,17 +124,17 @@ def run_parser(plan: Plan, live: Live) -> dict[str, Any]:
 def run_can(plan: Plan, live: Live) -> dict[str, Any]:
     from tools import bench_can
 
-    live.stage("CAN driver + emulator")
+    live.stage("CAN driver + emulator", ticker=True)
     return bench_can.run(plan.quick)
 
 
 def run_telemetry(plan: Plan, live: Live) -> dict[str, Any]:
-    live.stage(f"telemetry: caudal run --mavlink, {plan.telemetry_s:g} s")
+    live.stage(f"telemetry: caudal run --mavlink, {plan.telemetry_s:g} s simulated", ticker=True)
     return process.telemetry(plan.telemetry_s)
 
 
 def run_memory(plan: Plan, live: Live) -> dict[str, Any]:
-    live.stage("memory: caudal run --profile mfc-fish")
+    live.stage("memory: caudal run --profile mfc-fish", ticker=True)
     return {"mfc-fish": process.memory("mfc-fish", plan.memory_s, link=False)}
 
 
