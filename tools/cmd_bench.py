@@ -9,7 +9,7 @@ from pathlib import Path
 
 from tools.bench import report
 from tools.bench.live import Live
-from tools.bench.suite import FULL, PARTS, QUICK, _STAGES, run_suite, with_fifo
+from tools.bench.suite import FULL, PARTS, QUICK, STAGES, run_suite, with_fifo
 
 HELP = "benchmark the control loop, lockstep speed, parser, CAN, telemetry and memory against their goals"
 DESCRIPTION = """\
@@ -63,7 +63,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"caudal bench: --fifo takes a priority from 1 to 99, got {args.fifo}", file=sys.stderr)
         return 2
     plan = with_fifo(QUICK if args.quick else FULL, args.fifo)
-    live = Live(sum(_STAGES[p](plan) for p in args.only), enabled=False if args.no_progress else None)
+    live = Live(sum(STAGES[p](plan) for p in args.only), enabled=False if args.no_progress else None)
     quiet = [logging.getLogger(n) for n in ("firmware_py", "drivers", "sim_hal", "tools.runner")]
     levels = [lg.level for lg in quiet]
     if args.verbose == 0:

@@ -7,8 +7,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
+from firmware_py.config import load_config
 from tools.bench import cyclic, goals, lockstep, machine, process, rtloop
 from tools.bench.dist import summarize, summarize_histogram
+from tools.bench.headline import headline
 from tools.bench.live import Live
 
 log = logging.getLogger(__name__)
@@ -48,7 +50,7 @@ def _ratio(a: float | None, b: float | None) -> float | None:
 
 def run_rtloop(plan: Plan, live: Live) -> dict[str, Any]:
     """Both rates: cyclictest and our loops in interleaved rounds, so they share the machine's load."""
-    spin = rtloop.load_config(None, profile="dolphin").scheduler.spin_us
+    spin = load_config(None, profile="dolphin").scheduler.spin_us
     out: dict[str, Any] = {"policy": "SCHED_FIFO" if plan.fifo_priority else "SCHED_OTHER", "rates": {}}
     old = rtloop.set_fifo(plan.fifo_priority) if plan.fifo_priority else None
     try:
@@ -143,7 +145,7 @@ RUNNERS: dict[str, Callable[[Plan, Live], dict[str, Any]]] = {
     "can": run_can, "telemetry": run_telemetry, "memory": run_memory,
 }
 #: the stages each part shows in the live line
-_STAGES = {"rtloop": lambda p: len(RATES_HZ) * p.rt_rounds * (1 + len(LOOP_VARIANTS)), "tickcpu": lambda p: 4,
+STAGES = {"rtloop": lambda p: len(RATES_HZ) * p.rt_rounds * (1 + len(LOOP_VARIANTS)), "tickcpu": lambda p: 4,
            "lockstep": lambda p: 2, "parser": lambda p: 1, "can": lambda p: 1, "telemetry": lambda p: 1,
            "memory": lambda p: 1}
 
@@ -153,7 +155,7 @@ def run_suite(plan: Plan, parts: tuple[str, ...] = PARTS, live: Live | None = No
     unknown = [p for p in parts if p not in RUNNERS]
     if unknown:
         raise ValueError(f"unknown bench part(s) {', '.join(unknown)}; parts are {', '.join(PARTS)}")
-    live = live or Live(sum(_STAGES[p](plan) for p in parts), enabled=False)
+    live = live or Live(sum(STAGES[p](plan) for p in parts), enabled=False)
     result: dict[str, Any] = {"quick": plan.quick, "parts_run": list(parts), "machine": machine.describe(),
                               "details": {}, "errors": {}}
     t0 = time.perf_counter()
@@ -168,8 +170,6 @@ def run_suite(plan: Plan, parts: tuple[str, ...] = PARTS, live: Live | None = No
         live.close()
     result["elapsed_s"] = round(time.perf_counter() - t0, 1)
     result["machine"]["load_average_1min_end"] = machine.load_average()
-    from tools.bench.headline import headline
-
     result.update(headline(result))
     result["goals"] = [g.as_dict() for g in goals.evaluate(result)]
     result["goals_met"] = sum(1 for g in result["goals"] if g["met"] is True)
