@@ -167,3 +167,18 @@ def test_amp_killed_or_interrupted_ramps_back_to_the_safe_level(tmp_path, sig):
         assert "guardian" in err and "ramped to 0 V (at the safe level)" in err
     else:
         assert p.returncode == 130 and "interrupted: amp2 ramped to" in err
+
+
+def test_amp_for_0_adopts_a_pulse_left_on_the_port_and_ramps_it_down(tmp_path):
+    """What deploy/caudal.service's ExecStopPost does after a firmware crash: no hold, no step."""
+    root = pwm_tree(tmp_path)
+    ch = root / "pwmchip0" / "pwm1"
+    (ch / "period").write_text("5000000\n")
+    (ch / "duty_cycle").write_text("2000000\n")  # +1500 V left by a dead process
+    (ch / "enable").write_text("1\n")
+    r = amp(root, "--volts", "0", "--yes", "--for", "0", "--guardian", "off", "--json", timeout=30)
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert d["at_safe_level"] is True and d["counters"]["slew_limited"] > 0 and d["counters"]["gate_refusals"] == 0
+    assert "already driven" in r.stderr
+    assert read(root, 1, "duty_cycle") == SAFE_NS

@@ -76,7 +76,8 @@ def main(args: argparse.Namespace) -> int:
             if not il.arm():
                 raise JogError(f"{name} refuses to arm: {il.fault}", EXIT_UNREACHABLE)
             t0 = time.monotonic()
-            while out.slew_limited or out.volts_requested is None or held_s < (args.duration or float("inf")):
+            hold_s = float("inf") if args.duration is None else args.duration  # --for 0: no hold
+            while out.slew_limited or out.volts_requested is None or held_s < hold_s:
                 time.sleep(period_s)
                 out = il.update(volts)
                 if out.fault:
