@@ -241,8 +241,9 @@ def test_jog_servo_dry_run_json():
     assert d["angle_deg_applied"] == 90.0 and d["clamped"] and d["pulse_us"] == 2500.0
 
 
-def test_jog_servo_refuses_without_dry_run_and_nan():
+def test_jog_servo_without_an_output_or_with_nan_is_refused():
+    # no [hal.pwm.servo] and no --pwm-chip: it says which output is missing, and that --dry-run only shows
     r = _caudal("jog", "servo", "--angle-deg", "10")
-    assert r.returncode == 2 and "--dry-run" in r.stderr and r.stdout == ""
+    assert r.returncode == 2 and "--dry-run" in r.stderr and "hal.pwm.servo" in r.stderr and r.stdout == ""
     r = _caudal("jog", "servo", "--angle-deg", "nan", "--dry-run")
     assert r.returncode == 2 and "finite" in r.stderr
