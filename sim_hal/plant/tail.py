@@ -119,6 +119,15 @@ class TailPlant:
         self._beta_dot = [0.0, 0.0]
         self._r: dict[str, Mat3] = {"peduncle": imu_pose.IDENTITY, "fluke": imu_pose.IDENTITY}
         self._omega: dict[str, tuple[float, float, float]] = {"peduncle": (0.0, 0.0, 0.0), "fluke": (0.0, 0.0, 0.0)}
+        # The poses are computed when read (the IMUs sample at <= 200 Hz, the plant is advanced
+        # every tick): each advance only records its pose inputs (theta, phi, beta_yaw, beta_pitch);
+        # _resolve_poses() turns the last two into R and omega, the same numbers as computing
+        # them at every advance, since omega only ever depends on the last two poses.
+        self._pose_now: tuple[float, float, float, float] | None = None
+        self._pose_before: tuple[float, float, float, float] | None = None
+        self._pose_dt_ns = 0
+        self._pose_dirty = False
+        self._rot_cache: tuple[tuple[float, float, float, float] | None, tuple[Mat3, Mat3]] = (None, (imu_pose.IDENTITY,) * 2)
 
     # ---- inputs from the actuator emulators -------------------------------------------
     def set_gamma1_deg(self, angle_deg: float) -> None:
@@ -140,12 +149,13 @@ class TailPlant:
         """Integrate the passive joint up to ``now_ns`` (drive angles held since the last call)."""
         if self._t_ns is None:
             self._t_ns = now_ns
-            self._update_orientations(0, self.joint_deg())
+            theta, phi = self.joint_deg()
+            self._record_pose(0, theta, phi)
             return
         dt_total = now_ns - self._t_ns
         if dt_total <= 0:
             return
-        theta, phi = joint = self.joint_deg()
+        theta, phi = self.joint_deg()
         x0, x1 = theta * math.cos(math.radians(phi)), theta * math.sin(math.radians(phi))
         wn2, c = self._wn * self._wn, 2.0 * self._zeta * self._wn
         beta, beta_dot = self._beta, self._beta_dot
@@ -163,16 +173,43 @@ class TailPlant:
         beta[0], beta[1] = b0, b1
         beta_dot[0], beta_dot[1] = v0, v1
         self._t_ns = now_ns
-        self._update_orientations(dt_total, joint)
+        self._record_pose(dt_total, theta, phi)
 
-    def _update_orientations(self, dt_ns: int, joint: tuple[float, float] | None = None) -> None:
-        theta, phi = self.joint_deg() if joint is None else joint
-        by, bz = self._beta
+    def _record_pose(self, dt_ns: int, theta_deg: float, phi_deg: float) -> None:
+        """Remember this advance's pose inputs; R and omega follow when read."""
+        self._pose_before = self._pose_now if dt_ns > 0 else None
+        self._pose_now = (theta_deg, phi_deg, self._beta[0], self._beta[1])
+        self._pose_dt_ns = dt_ns
+        self._pose_dirty = True
+
+    @staticmethod
+    def _rotations(pose: tuple[float, float, float, float]) -> tuple[Mat3, Mat3]:
+        """(peduncle R, fluke R) of one pose."""
+        theta, phi, by, bz = pose
+        return (rotation(math.radians(theta), math.radians(phi)),
+                rotation(math.radians(math.hypot(by, bz)), math.atan2(bz, by)))
+
+    def _rotations_cached(self, pose: tuple[float, float, float, float]) -> tuple[Mat3, Mat3]:
+        key, rs = self._rot_cache
+        if key is not pose:
+            rs = self._rotations(pose)
+            self._rot_cache = (pose, rs)
+        return rs
+
+    def _resolve_poses(self) -> None:
+        """R (and, after a time step, omega: finite difference of R) of both IMUs at the last advance."""
+        self._pose_dirty = False
+        now = self._pose_now
+        assert now is not None
+        before = self._pose_before
+        r_before = self._rotations_cached(before) if before is not None else None
+        r_now = self._rotations_cached(now)
+        dt_ns = self._pose_dt_ns
         k = math.degrees(1.0) * 1e9 / dt_ns if dt_ns > 0 else 0.0
-        for w, r in (("peduncle", rotation(math.radians(theta), math.radians(phi))),
-                     ("fluke", rotation(math.radians(math.hypot(by, bz)), math.atan2(bz, by)))):
-            if dt_ns > 0:
-                m = imu_pose.matmul(imu_pose.transpose(self._r[w]), r)
+        for j, w in enumerate(("peduncle", "fluke")):
+            r = r_now[j]
+            if r_before is not None:
+                m = imu_pose.matmul(imu_pose.transpose(r_before[j]), r)
                 self._omega[w] = (0.5 * (m[2][1] - m[1][2]) * k, 0.5 * (m[0][2] - m[2][0]) * k,
                                   0.5 * (m[1][0] - m[0][1]) * k)
             self._r[w] = r
@@ -187,11 +224,15 @@ class TailPlant:
         return math.hypot(by, bz), math.degrees(math.atan2(bz, by))
 
     def true_orientation(self, which: Which) -> Mat3:
+        if self._pose_dirty:
+            self._resolve_poses()
         return self._r[which]
 
     # ---- sensors -------------------------------------------------------------------------
     def measure(self, which: Which) -> ImuMeasurement:
         """What the ``which`` IMU reads now: truth + bias + seeded noise."""
+        if self._pose_dirty:
+            self._resolve_poses()
         g = self._rng[which].gauss
         cfg = self.imu
         bias = cfg.peduncle_bias_deg if which == "peduncle" else cfg.fluke_bias_deg
