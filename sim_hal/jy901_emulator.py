@@ -24,13 +24,15 @@ from __future__ import annotations
 import datetime as dt
 import logging
 import random
+import struct
 import termios
 from typing import Any, Protocol
 
 from drivers.jy901 import protocol as p
 from drivers.jy901.commands import CommandParser
 from drivers.jy901.samples import (Acceleration, Angles, AngularRate, GpsData, LonLat, Magnetometer, PortStatus,
-                                   Pressure, Quaternion, RegisterReply, Satellites, TimeSample, encode)
+                                   Pressure, Quaternion, RegisterReply, Satellites, TimeSample, encode, raw_count,
+                                   temperature_count)
 from sim_hal.plant.tail import ImuPlantConfig, TailPlant, Which
 from sim_hal.serial_pipe import MemorySerial, PtyPair, memory_pair
 
@@ -38,6 +40,9 @@ log = logging.getLogger(__name__)
 
 _EPOCH = dt.datetime(2024, 1, 1)
 _S_NS = 1_000_000_000
+# a frame less its checksum: header, type and the data, packed in one go (the common outputs)
+_I4_HEAD = struct.Struct("<2B4h")
+_ANG_HEAD = struct.Struct("<2B3hH")
 _BAUD_OF_TERMIOS = {getattr(termios, f"B{b}"): b for b in p.BAUDS if hasattr(termios, f"B{b}")}
 
 
@@ -138,18 +143,20 @@ class Jy901Emulator:
         elapsed = max(0, now_ns - self._t_ns)
         self._t_ns = now_ns
         self.tail.advance_to(now_ns)
-        mismatch = self.cfg.baud_mismatch == "garble" and self.line.host_baud() not in (None, self.baud)
-        self._receive(now_ns, elapsed, mismatch)
+        baud = self.baud
+        mismatch = self.cfg.baud_mismatch == "garble" and self.line.host_baud() not in (None, baud)
+        self._receive(now_ns, elapsed, mismatch, baud)
         self._produce(now_ns)
-        self._send(elapsed, mismatch)
+        self._send(elapsed, mismatch, self.baud)  # a command just received may have switched the rate
 
-    def _budget(self, acc: int, elapsed: int) -> tuple[int, int]:
-        acc += elapsed * self.baud
+    @staticmethod
+    def _budget(acc: int, elapsed: int, baud: int) -> tuple[int, int]:
+        acc += elapsed * baud
         n = acc // (p.BITS_PER_BYTE * _S_NS)
         return n, acc - n * p.BITS_PER_BYTE * _S_NS
 
-    def _receive(self, now_ns: int, elapsed: int, mismatch: bool) -> None:
-        n, self._rx_acc = self._budget(self._rx_acc, elapsed)
+    def _receive(self, now_ns: int, elapsed: int, mismatch: bool, baud: int) -> None:
+        n, self._rx_acc = self._budget(self._rx_acc, elapsed, baud)
         data = self.line.read(n)
         if len(data) < n:
             self._rx_acc = 0  # an idle line saves nothing up
@@ -175,8 +182,8 @@ class Jy901Emulator:
             if not self.muted:
                 self._queue_set(now_ns)
 
-    def _send(self, elapsed: int, mismatch: bool) -> None:
-        n, self._tx_acc = self._budget(self._tx_acc, elapsed)
+    def _send(self, elapsed: int, mismatch: bool, baud: int) -> None:
+        n, self._tx_acc = self._budget(self._tx_acc, elapsed, baud)
         if len(self._tx) < n or self.muted:
             self._tx_acc = 0  # an idle line saves nothing up
         if not self._tx or self.muted:
@@ -194,15 +201,50 @@ class Jy901Emulator:
 
     # ---- what the device sends -----------------------------------------------------------
     def _queue_set(self, now_ns: int) -> None:
-        frames = b"".join(encode(s) for s in self._samples(self.content, now_ns))
+        frames = self._encode_set(self.content, now_ns)
         if len(self._tx) + len(frames) > self.cfg.tx_buffer_bytes:
             self.counters_["sets_dropped"] += 1
             return
         self._tx += frames
         self.counters_["frames_sent"] += len(frames) // p.FRAME_LEN
 
-    def _samples(self, content: tuple[str, ...], now_ns: int) -> list[Any]:
+    def _encode_set(self, content: tuple[str, ...], now_ns: int) -> bytes:
+        """The frames of one set: the common outputs packed straight from the measurement
+        (the same bytes as ``encode`` of their samples), the others through their samples."""
         m = self.tail.measure(self.which)
+        temp = temperature_count(self.cfg.temperature_c)
+        head = _I4_HEAD.pack
+        out: list[bytes] = []
+        for name in content:
+            if name == "accel":
+                k = p.ACCEL_G_PER_LSB
+                ax, ay, az = m.accel_g
+                h = head(p.HEADER, p.ACCEL, raw_count(ax, k), raw_count(ay, k), raw_count(az, k), temp)
+            elif name == "rate":
+                k = p.RATE_DPS_PER_LSB
+                wx, wy, wz = m.rates_dps
+                h = head(p.HEADER, p.RATE, raw_count(wx, k), raw_count(wy, k), raw_count(wz, k), temp)
+            elif name == "angles":
+                k = p.ANGLE_DEG_PER_LSB
+                yaw = (m.yaw_deg - self._yaw_zero_deg + 180.0) % 360.0 - 180.0
+                h = _ANG_HEAD.pack(p.HEADER, p.ANGLES, raw_count(m.roll_deg, k), raw_count(m.pitch_deg, k),
+                                   raw_count(yaw, k), self.cfg.version & 0xFFFF)
+            elif name == "mag":
+                h = head(p.HEADER, p.MAG, *m.mag_raw, temp)
+            elif name == "quaternion":
+                k = p.QUAT_PER_LSB
+                q0, q1, q2, q3 = m.quaternion
+                h = head(p.HEADER, p.QUATERNION, raw_count(q0, k), raw_count(q1, k), raw_count(q2, k),
+                         raw_count(q3, k))
+            else:
+                out.extend(encode(smp) for smp in self._samples((name,), now_ns, m))
+                continue
+            out.append(h + bytes((sum(h) & 0xFF,)))
+        return b"".join(out)
+
+    def _samples(self, content: tuple[str, ...], now_ns: int, m: Any = None) -> list[Any]:
+        if m is None:
+            m = self.tail.measure(self.which)
         temp = self.cfg.temperature_c
         out: list[Any] = []
         for name in content:

@@ -195,14 +195,21 @@ def frame(type_id: int, payload: bytes) -> bytes:
     return head + bytes((sum(head) & 0xFF,))
 
 
-def _q(value: float, per_lsb: float) -> int:
+def raw_count(value: float, per_lsb: float) -> int:
     """Round to the nearest raw count, saturating at the int16 range as the device does."""
     raw = round(value / per_lsb)
     return -32768 if raw < -32768 else 32767 if raw > 32767 else raw
 
 
-def _t(temperature_c: float) -> int:
+_q = raw_count
+
+
+def temperature_count(temperature_c: float) -> int:
+    """The raw count of a temperature field."""
     return _q(temperature_c, 1 / _TEMP)
+
+
+_t = temperature_count
 
 
 def encode(sample: Sample) -> bytes:

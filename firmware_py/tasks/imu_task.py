@@ -72,9 +72,11 @@ class ImuTask:
         self._t0_ns: int | None = None
         self._next_open_ns = 0
         self._angles: Angles | None = None
-        self._quat: Quaternion | None = None
-        self._rates: AngularRate | None = None
-        self._accel: Acceleration | None = None
+        self._quat: tuple[float, float, float, float] | None = None  # the newest values, as published
+        self._rates: Vec3 | None = None
+        self._accel: Vec3 | None = None
+        self._temperature_c: float | None = None  # of the newest accel frame, else of the newest rate frame
+        self._temperature_from_accel = False
         self._t: dict[str, int | None] = {"angles": None, "quaternion": None, "rates": None, "accel": None}
         self._frames = 0
         self._stale = False
@@ -84,18 +86,22 @@ class ImuTask:
         self._reopen = False  # the port failed: close and reopen it (an unplugged tty must be reopened)
         self._bad_bytes = 0  # checksum errors + skipped bytes of the current device's parser
         self._bad_ns: int | None = None
+        # fault names, made once (they are looked up at every run)
+        self._fault_stale = f"imu-stale:{name}"
+        self._fault_port = f"imu-port:{name}"
+        self._fault_line = f"imu-line:{name}"
 
     @property
     def fault_stale(self) -> str:
-        return f"imu-stale:{self.imu}"
+        return self._fault_stale
 
     @property
     def fault_port(self) -> str:
-        return f"imu-port:{self.imu}"
+        return self._fault_port
 
     @property
     def fault_line(self) -> str:
-        return f"imu-line:{self.imu}"
+        return self._fault_line
 
     # ---- the task ------------------------------------------------------------------------
     def run(self, now_ns: int) -> None:
@@ -137,8 +143,8 @@ class ImuTask:
             self.device = None  # reopened after _REOPEN_NS
             self._reopen = True
             return
-        if self.supervisor.active(self.fault_port):
-            self.supervisor.clear(self.fault_port)
+        if self.supervisor.active(self._fault_port):
+            self.supervisor.clear(self._fault_port)
         self._check_line(dev, now_ns)
         for s in samples:
             kind = type(s)
@@ -146,13 +152,17 @@ class ImuTask:
                 self._angles = s
                 self._t["angles"] = now_ns
             elif kind is Quaternion:
-                self._quat = s
+                self._quat = (s.q0, s.q1, s.q2, s.q3)
                 self._t["quaternion"] = now_ns
             elif kind is AngularRate:
-                self._rates = s
+                self._rates = (s.wx_dps, s.wy_dps, s.wz_dps)
+                if not self._temperature_from_accel:
+                    self._temperature_c = s.temperature_c
                 self._t["rates"] = now_ns
             elif kind is Acceleration:
-                self._accel = s
+                self._accel = (s.ax_g, s.ay_g, s.az_g)
+                self._temperature_c = s.temperature_c
+                self._temperature_from_accel = True
                 self._t["accel"] = now_ns
         self._frames += len(samples)
         if dev.phase is Phase.FAILED and not self._config_reported and dev.result is not None:
@@ -181,31 +191,32 @@ class ImuTask:
         if t is None:
             since_start_ms = (now_ns - self._t0_ns) / _MS
             stale = since_start_ms > max(self.cfg.startup_grace_ms, self.cfg.stale_timeout_ms)
-            detail = f"no {self.cfg.orientation} frame from {self.port_name} in {since_start_ms:.0f} ms since start"
         else:
             age_ms = (now_ns - t) / _MS
             stale = age_ms > self.cfg.stale_timeout_ms
-            detail = f"no {self.cfg.orientation} frame from {self.port_name} for {age_ms:.0f} ms (limit {self.cfg.stale_timeout_ms:g} ms)"
         if stale and not self._stale:
+            if t is None:
+                detail = f"no {self.cfg.orientation} frame from {self.port_name} in {since_start_ms:.0f} ms since start"
+            else:
+                detail = (f"no {self.cfg.orientation} frame from {self.port_name} for {age_ms:.0f} ms "
+                          f"(limit {self.cfg.stale_timeout_ms:g} ms)")
             self.stale_events += 1
-            self.supervisor.report(self.fault_stale, detail, self.cfg.fault_action, source=self.name)
+            self.supervisor.report(self._fault_stale, detail, self.cfg.fault_action, source=self.name)
         elif not stale and self._stale:
-            self.supervisor.clear(self.fault_stale)
+            self.supervisor.clear(self._fault_stale)
         self._stale = stale
 
     # ---- values --------------------------------------------------------------------------
     def reading(self, now_ns: int) -> ImuReading:
-        a, q, w, g = self._angles, self._quat, self._rates, self._accel
-        t = self._t[self.cfg.orientation]
-        temp = g.temperature_c if g is not None else (w.temperature_c if w is not None else None)
+        a = self._angles
+        times = self._t
+        t = times[self.cfg.orientation]
+        # positional, in field order (one call per run of each IMU; keywords cost more)
         return ImuReading(
-            roll_deg=a.roll_deg if a else None, pitch_deg=a.pitch_deg if a else None, yaw_deg=a.yaw_deg if a else None,
-            quaternion=(q.q0, q.q1, q.q2, q.q3) if q else None,
-            rates_dps=(w.wx_dps, w.wy_dps, w.wz_dps) if w else None,
-            accel_g=(g.ax_g, g.ay_g, g.az_g) if g else None,
-            temperature_c=temp, t_ns=t, angles_t_ns=self._t["angles"], quaternion_t_ns=self._t["quaternion"],
-            rates_t_ns=self._t["rates"], accel_t_ns=self._t["accel"],
-            age_ms=None if t is None else (now_ns - t) / _MS, stale=self._stale, frames=self._frames)
+            a.roll_deg if a else None, a.pitch_deg if a else None, a.yaw_deg if a else None,
+            self._quat, self._rates, self._accel, self._temperature_c,
+            t, times["angles"], times["quaternion"], times["rates"], times["accel"],
+            None if t is None else (now_ns - t) / _MS, self._stale, self._frames)
 
     def counters(self) -> dict[str, Any]:
         c: dict[str, Any] = {"frames": self._frames, "stale_events": self.stale_events, "port_errors": self.port_errors}
