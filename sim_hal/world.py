@@ -18,6 +18,7 @@ import can
 from hal.clock import MonotonicClock
 from hal.ports import Ports
 from firmware_py.config import RobotConfig
+from sim_hal.can_bus import CanWire
 from sim_hal.clock import VirtualClock
 from sim_hal.faults import FaultInjector, FaultPorts
 from sim_hal.plant_config import PlantConfig, load_plant_config
@@ -50,13 +51,22 @@ class SimWorld:
         self.devices: list[SimDevice] = []
         self.can_interface = can_interface
         self.can_channel = can_channel or f"caudal-sim-{next(_ids)}"
+        self._can_wire: CanWire | None = None  # lockstep 'virtual' only (open_can)
         self.faults = FaultInjector(self)  # the fault schedule (sim_hal.faults), stepped first
         self._closers: list[Callable[[], None]] = []
         _ROBOTS[self.profile](self)
 
     # ---- building ------------------------------------------------------------
     def open_can(self) -> can.BusABC:
-        """A new bus end on the world's CAN channel (firmware and emulators each get one)."""
+        """A new bus end on the world's CAN channel (firmware and emulators each get one).
+
+        Lockstep on 'virtual': an end of the world's own :class:`~sim_hal.can_bus.CanWire` (no
+        threads, so no locks or per-receiver copies; stamped by the virtual clock). Real time or
+        another interface: python-can's bus, which threads and other processes can share."""
+        if self.can_interface == "virtual" and not self.clock.realtime:
+            if self._can_wire is None:
+                self._can_wire = CanWire(self.can_channel, self.clock)
+            return self._can_wire.open()
         return can.Bus(interface=self.can_interface, channel=self.can_channel)
 
     def add_device(self, device: SimDevice) -> None:
