@@ -40,6 +40,7 @@ log = logging.getLogger(__name__)
 
 _EPOCH = dt.datetime(2024, 1, 1)
 _S_NS = 1_000_000_000
+_BYTE_BITS_NS = p.BITS_PER_BYTE * _S_NS  # bit-nanoseconds of one byte on the line (baud * ns / this = bytes)
 # a frame less its checksum: header, type and the data, packed in one go (the common outputs)
 _I4_HEAD = struct.Struct("<2B4h")
 _ANG_HEAD = struct.Struct("<2B3hH")
@@ -143,20 +144,15 @@ class Jy901Emulator:
         elapsed = max(0, now_ns - self._t_ns)
         self._t_ns = now_ns
         self.tail.advance_to(now_ns)
-        baud = self.baud
+        baud = p.BAUD_CODES[self.regs[p.REG_BAUD]]
         mismatch = self.cfg.baud_mismatch == "garble" and self.line.host_baud() not in (None, baud)
         self._receive(now_ns, elapsed, mismatch, baud)
         self._produce(now_ns)
-        self._send(elapsed, mismatch, self.baud)  # a command just received may have switched the rate
-
-    @staticmethod
-    def _budget(acc: int, elapsed: int, baud: int) -> tuple[int, int]:
-        acc += elapsed * baud
-        n = acc // (p.BITS_PER_BYTE * _S_NS)
-        return n, acc - n * p.BITS_PER_BYTE * _S_NS
+        self._send(elapsed, mismatch, p.BAUD_CODES[self.regs[p.REG_BAUD]])  # a command may have switched it
 
     def _receive(self, now_ns: int, elapsed: int, mismatch: bool, baud: int) -> None:
-        n, self._rx_acc = self._budget(self._rx_acc, elapsed, baud)
+        # the line's pace: whole bytes of the bits that elapsed, the rest carried to the next step
+        n, self._rx_acc = divmod(self._rx_acc + elapsed * baud, _BYTE_BITS_NS)
         data = self.line.read(n)
         if len(data) < n:
             self._rx_acc = 0  # an idle line saves nothing up
@@ -170,9 +166,11 @@ class Jy901Emulator:
             self._apply(c.register, c.value, now_ns)
 
     def _produce(self, now_ns: int) -> None:
-        rate = self.rate_hz
+        rate = p.RATE_CODES[self.regs[p.REG_RRATE]]
         if rate <= 0:
             self._next_ns = now_ns
+            return
+        if self._next_ns > now_ns:  # not due (most steps)
             return
         period = round(_S_NS / rate)
         if now_ns - self._next_ns > 20 * period:  # a long stall (real time): do not replay it
@@ -183,16 +181,18 @@ class Jy901Emulator:
                 self._queue_set(now_ns)
 
     def _send(self, elapsed: int, mismatch: bool, baud: int) -> None:
-        n, self._tx_acc = self._budget(self._tx_acc, elapsed, baud)
-        if len(self._tx) < n or self.muted:
-            self._tx_acc = 0  # an idle line saves nothing up
-        if not self._tx or self.muted:
+        n, acc = divmod(self._tx_acc + elapsed * baud, _BYTE_BITS_NS)
+        tx = self._tx
+        if len(tx) < n or self.muted:
+            acc = 0  # an idle line saves nothing up
+        self._tx_acc = acc
+        if not tx or self.muted:
             return
-        chunk = bytes(self._tx[:n])
+        chunk = bytes(tx[:n])
         if mismatch:
             chunk = self._garble(chunk)
         written = self.line.write(chunk) if chunk else 0
-        del self._tx[:written]
+        del tx[:written]
         self.counters_["bytes_sent"] += written
 
     def _garble(self, data: bytes) -> bytes:

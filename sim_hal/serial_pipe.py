@@ -86,6 +86,13 @@ class MemorySerial(SerialBase):
             raise PortNotOpenError()
         if self.unplugged or self._stale:
             raise serial.SerialException(f"{self.name}: device disconnected")
+        rx = self._rx
+        if not rx or size <= 0:
+            return b""
+        if len(rx) == 1 and len(rx[0]) <= size and type(rx[0]) is bytes:  # one whole chunk (the usual case)
+            chunk = rx.popleft()
+            self._rx_len -= len(chunk)
+            return chunk
         out = bytearray()
         while len(out) < size and self._rx:
             chunk = self._rx.popleft()

@@ -68,6 +68,11 @@ class AttackTask:
         self.valid_runs = 0
         self.invalid_runs = 0
         self.alpha_min_deg: float | None = None
+        # The IMUs send at <= 200 Hz, this task runs at 500 Hz: most runs see the orientation of
+        # the run before (the very same value objects). Its matrix relative to rest, and the
+        # peduncle's bend, are pure functions of it, so they are kept and reused, not recomputed.
+        self._last: dict[str, tuple[tuple[Any, ...], Mat3, Mat3 | None]] = {}
+        self._last_bend: tuple[Mat3 | None, tuple[float, float]] = (None, (0.0, 0.0))
 
     def _orientation(self, which: str) -> tuple[Mat3 | None, float | None]:
         r = self.topics.value(f"imu.{which}")
@@ -76,19 +81,32 @@ class AttackTask:
         if self.cfg.orientation == "quaternion":
             if r.quaternion is None:
                 return None, r.age_ms
-            m = imu_pose.matrix_from_quaternion(*r.quaternion)
+            key: tuple[Any, ...] = (r.quaternion,)
         else:
             if r.roll_deg is None or r.pitch_deg is None or r.yaw_deg is None:
                 return None, r.age_ms
-            m = imu_pose.matrix_from_euler_deg(r.roll_deg, r.pitch_deg, r.yaw_deg)
-        return self._rest[which].relative(m, r.t_ns), r.age_ms
+            key = (r.roll_deg, r.pitch_deg, r.yaw_deg)
+        rest = self._rest[which]
+        last = self._last.get(which)
+        if last is not None and rest.matrix is not None and last[2] is rest.matrix and _same(last[0], key):
+            return last[1], r.age_ms
+        if len(key) == 1:
+            m = imu_pose.matrix_from_quaternion(*key[0])
+        else:
+            m = imu_pose.matrix_from_euler_deg(*key)
+        rel = rest.relative(m, r.t_ns)
+        if rel is not None:
+            self._last[which] = (key, rel, rest.matrix)
+        return rel, r.age_ms
 
     def run(self, now_ns: int) -> None:
         ped, ped_age = self._orientation("peduncle")
         flk, flk_age = self._orientation("fluke") if self.cfg.fluke_enabled else (None, None)
         theta = phi = theta_s = beta = alpha = joint = None
         if ped is not None:
-            theta, phi = imu_pose.bend_deg(ped)
+            if self._last_bend[0] is not ped:
+                self._last_bend = (ped, imu_pose.bend_deg(ped))
+            theta, phi = self._last_bend[1]
             self.plane_deg = imu_pose.track_plane_deg(self.plane_deg, theta, phi, self.cfg.plane_min_theta_deg)
             theta_s = imu_pose.signed_in_plane_deg(ped, self.plane_deg)
         if flk is not None:
@@ -107,6 +125,11 @@ class AttackTask:
     def counters(self) -> dict[str, Any]:
         return {"valid_runs": self.valid_runs, "invalid_runs": self.invalid_runs,
                 "alpha_min_deg": None if self.alpha_min_deg is None else round(self.alpha_min_deg, 3)}
+
+
+def _same(a: tuple[Any, ...], b: tuple[Any, ...]) -> bool:
+    """The same objects (not merely equal values: 0.0 and -0.0 are equal)."""
+    return len(a) == len(b) and all(x is y for x, y in zip(a, b))
 
 
 def install(ctx: BuildContext, parts: Parts) -> AttackTask:
