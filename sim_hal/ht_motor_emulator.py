@@ -187,7 +187,7 @@ class HtMotorEmulator:
                 "speed_rpm": round(rpm, 1)}
 
     def _send(self, command: str, values: dict[str, Any] | None) -> None:
-        frame = self.codec.encode_reply(command, self.params.motor_id, **(values or self._reply_values(command)))
+        frame = self.codec.encode_reply_map(command, self.params.motor_id, values or self._reply_values(command))
         try:
             self.bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False))
             self.counts["replies"] += 1

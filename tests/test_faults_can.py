@@ -34,6 +34,20 @@ def test_fault_bus_is_transparent_when_no_fault_is_on(pair):
     assert got.data == b"\x01\x02" and fw.state is can.BusState.ACTIVE
 
 
+def test_fault_bus_non_blocking_reads_keep_order_and_honour_filters(pair):
+    fw, dev = pair
+    fw.inject_error_frame()
+    for i in (0x141, 0x241, 0x142):
+        dev.send(can.Message(arbitration_id=i, data=b"", is_extended_id=False))
+    got = [fw.recv(timeout=0) for _ in range(4)]
+    assert got[0].is_error_frame and [m.arbitration_id for m in got[1:]] == [0x141, 0x241, 0x142]
+    fw.set_filters([{"can_id": 0x140, "can_mask": 0x7F0, "extended": False}])
+    for i in (0x241, 0x143):
+        dev.send(can.Message(arbitration_id=i, data=b"", is_extended_id=False))
+    seen = [m.arbitration_id for m in iter(lambda: fw.recv(timeout=0.05), None)]
+    assert seen == [0x143]
+
+
 def test_bus_off_refuses_sends_hides_traffic_and_restarts(pair):
     fw, dev = pair
     fw.go_bus_off()

@@ -164,3 +164,24 @@ def test_table_checks_itself() -> None:
         Protocol(name="x", id_shift=4, commands=(Command("a", 0x80, (), ()),))
     with pytest.raises(ValueError, match="format"):
         Field("x", "q")
+
+
+def test_map_entry_points_match_the_keyword_ones_and_check_the_same() -> None:
+    req = HT_CODEC.encode_request("absolute_position", 3, position_counts=-1234)
+    assert HT_CODEC.encode_request_map("absolute_position", 3, {"position_counts": -1234}) == req
+    vals = {"single_turn_counts": 5, "multi_turn_counts": -7, "speed_rpm": 12.3}
+    assert HT_CODEC.encode_reply_map("read_position", 2, vals) == HT_CODEC.encode_reply("read_position", 2, **vals)
+    for bad in (True, -1, 16, 1.0):
+        with pytest.raises(CodecError, match="motor id"):
+            HT_CODEC.encode_reply_map("read_position", bad, vals)  # type: ignore[arg-type]
+    with pytest.raises(CodecError, match="takes"):
+        HT_CODEC.encode_request_map("absolute_position", 1, {})
+
+
+def test_an_int_subclass_motor_id_in_range_is_accepted() -> None:
+    import enum
+
+    class Id(enum.IntEnum):
+        TAIL = 1
+
+    assert HT_CODEC.encode_request("read_status", Id.TAIL) == HT_CODEC.encode_request("read_status", 1)

@@ -41,7 +41,7 @@ class Decoded:
 class _Layout:
     """A frame layout, with what encoding and decoding need per field worked out once."""
 
-    __slots__ = ("fields", "struct", "names", "name_set", "ranges", "scales")
+    __slots__ = ("fields", "struct", "names", "name_set", "ranges", "scales", "plan")
 
     def __init__(self, fields: tuple[Field, ...], byte_order: str) -> None:
         self.fields = fields
@@ -50,6 +50,8 @@ class _Layout:
         self.name_set = frozenset(self.names)
         self.ranges = tuple(f.raw_range for f in fields)
         self.scales = tuple((f.name, None if f.integer else f.scale) for f in fields)
+        # (field, name, lo, hi, scale) per field: what encoding one value needs, in one tuple
+        self.plan = tuple((f, n, lo, hi, sc) for f, (lo, hi), (n, sc) in zip(fields, self.ranges, self.scales))
 
 
 class Codec:
@@ -61,25 +63,36 @@ class Codec:
         self._req = {c.code: _Layout(c.request, bo) for c in protocol.commands}
         self._rep = {c.code: _Layout(c.reply, bo) for c in protocol.commands}
         self._ids: dict[int, tuple[Command, int] | None] = {}  # arbitration id -> command_of (the table is frozen)
+        self._top = protocol.max_motor_id
 
     # ---- encoding ------------------------------------------------------------
     def encode_request(self, command: str, motor_id: int, **values: Value) -> Frame:
         """The frame that asks motor ``motor_id`` to do ``command``."""
-        c = self.protocol.command(command)
-        return self._encode(c, self._req[c.code], motor_id, values, "request")
+        return self.encode_request_map(command, motor_id, values)
 
     def encode_reply(self, command: str, motor_id: int, **values: Value) -> Frame:
         """The frame motor ``motor_id`` answers ``command`` with (what an emulator sends)."""
+        return self.encode_reply_map(command, motor_id, values)
+
+    def encode_request_map(self, command: str, motor_id: int, values: Mapping[str, Value]) -> Frame:
+        """:meth:`encode_request` with the values in a mapping (a driver passing on its own dict
+        saves unpacking it into keywords and packing them again, once per frame)."""
+        c = self.protocol.command(command)
+        return self._encode(c, self._req[c.code], motor_id, values, "request")
+
+    def encode_reply_map(self, command: str, motor_id: int, values: Mapping[str, Value]) -> Frame:
+        """:meth:`encode_reply` with the values in a mapping."""
         c = self.protocol.command(command)
         return self._encode(c, self._rep[c.code], motor_id, values, "reply")
 
     def _encode(self, c: Command, layout: _Layout, motor_id: int, values: Mapping[str, Value], what: str) -> Frame:
-        self._check_motor_id(motor_id)
+        if type(motor_id) is not int or not 0 <= motor_id <= self._top:  # the common case in one test
+            self._check_motor_id(motor_id)  # raises unless an int subclass in range (not bool)
         if values.keys() != layout.name_set:  # a value unknown to the layout, or one missing
             want = ", ".join(layout.names) or "no values"
             raise CodecError(f"{c.name} {what} takes {want}; got {', '.join(sorted(values)) or 'none'}")
-        raws = [_to_raw(c.name, f, values[f.name], lo, hi, scale)
-                for f, (lo, hi), (_, scale) in zip(layout.fields, layout.ranges, layout.scales)]
+        name = c.name
+        raws = [_to_raw(name, f, values[n], lo, hi, scale) for f, n, lo, hi, scale in layout.plan]
         return Frame(self.protocol.arbitration_id(c.code, motor_id), layout.struct.pack(*raws))
 
     def _check_motor_id(self, motor_id: int) -> None:

@@ -211,7 +211,7 @@ class HtMotor:
             self.faults.setdefault("lost-replies", DriverFault(
                 "lost-replies", f"{self.where} left requests unanswered for over {self.cfg.reply_timeout_ms:g} ms "
                 "(replies late or lost)", "check the bus load and wiring; raise reply_timeout_ms if the motor is known to be slow"))
-        for key, t in list(self._noted_ns.items()):
+        for key, t in list(self._noted_ns.items()) if self._noted_ns else ():  # usually none: no list
             if now - t > _QUIET_NS:
                 del self._noted_ns[key]
                 self.faults.pop(key, None)
@@ -254,7 +254,7 @@ class HtMotor:
     # ---- internals ---------------------------------------------------------------
     def _send(self, command: str, **values: Any) -> None:
         try:
-            frame = self.codec.encode_request(command, self.cfg.motor_id, **values)
+            frame = self.codec.encode_request_map(command, self.cfg.motor_id, values)
         except CodecError as exc:
             raise MotorCommandError(str(exc)) from exc
         msg = can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False)

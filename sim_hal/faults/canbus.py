@@ -88,6 +88,14 @@ class FaultBus(can.BusABC):
         self._inner.send(msg, timeout)
         self.sent += 1
 
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """As ``BusABC.recv``. A non-blocking read without filters (the lockstep drivers' poll) skips
+        BusABC's wall-clock loop and per-frame log call, most of a pass-through read's cost."""
+        if self._filters is not None or timeout != 0:
+            return super().recv(timeout)
+        msg, _ = self._recv_internal(timeout)
+        return msg
+
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         if self._errors:
             self.error_frames += 1
