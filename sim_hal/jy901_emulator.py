@@ -44,6 +44,7 @@ _BYTE_BITS_NS = p.BITS_PER_BYTE * _S_NS  # bit-nanoseconds of one byte on the li
 # a frame less its checksum: header, type and the data, packed in one go (the common outputs)
 _I4_HEAD = struct.Struct("<2B4h")
 _ANG_HEAD = struct.Struct("<2B3hH")
+_CONTENT_OF_RSW: dict[int, tuple[str, ...]] = {}  # RSW value -> its outputs (read at every frame set)
 _BAUD_OF_TERMIOS = {getattr(termios, f"B{b}"): b for b in p.BAUDS if hasattr(termios, f"B{b}")}
 
 
@@ -127,7 +128,11 @@ class Jy901Emulator:
 
     @property
     def content(self) -> tuple[str, ...]:
-        return p.content_from_rsw(self.regs[p.REG_RSW])
+        rsw = self.regs[p.REG_RSW]
+        names = _CONTENT_OF_RSW.get(rsw)
+        if names is None:
+            names = _CONTENT_OF_RSW[rsw] = p.content_from_rsw(rsw)
+        return names
 
     def power_cycle(self) -> None:
         """Off and on again: the registers come back from flash, the line goes quiet."""

@@ -39,6 +39,7 @@ _RAW = struct.Struct("<xB4hx")  # type, four int16 (the common layout), skip hea
 _PACK4 = struct.Struct("<4h").pack
 _LANES = sum(1 << (16 * j) for j in range(10))
 _RUN = 256  # frames checked per bulk step
+_SMALL_RUN = 3  # up to this many frames, checksums are checked one by one
 _HDR = b"\x55"
 _KNOWN = p.KNOWN_TYPES
 _LOOKAHEAD = 32  # a candidate in [i, i+11) and the frame after it
@@ -66,6 +67,17 @@ def _good_prefix(block: bytes, m: int) -> int:
         else:
             hi = mid
     return lo
+
+
+def _leading_good(block: bytes, m: int) -> int:
+    """How many leading frames of ``block`` (11*m bytes, aligned) have good checksums."""
+    if m <= _SMALL_RUN:  # a few frames (a live line's usual chunk): one sum each beats the big product
+        for k in range(m):
+            j = 11 * k
+            if sum(block[j:j + 10]) & 0xFF != block[j + 10]:
+                return k
+        return m
+    return m if _sums_ok(block, m) else _good_prefix(block, m)
 
 
 def _valid(buf: bytes, i: int) -> bool:
@@ -233,7 +245,7 @@ class Jy901Parser:
         if m > whole:
             m = whole
         block = buf[i:i + 11 * m]
-        good = _good_prefix(block, m) if not _sums_ok(block, m) else m
+        good = _leading_good(block, m)
         if good == 0:
             return self._drop(buf, i), False
         last = i + 11 * (good - 1)

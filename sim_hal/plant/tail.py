@@ -101,6 +101,23 @@ class TailState:
     beta_pitch_deg: float
 
 
+def _rate_dps(a: Mat3, b: Mat3, k: float) -> tuple[float, float, float]:
+    """Body rate from R = a to R = b: the skew part of m = a^T b, times k (deg per rad / dt).
+
+    Only the six entries of m the skew part needs, each written as ``imu_pose.matmul`` of
+    ``transpose(a)`` and ``b`` forms it (the same additions in the same order, bit for bit).
+    """
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
+    (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = b
+    m21 = 0 + a02 * b01 + a12 * b11 + a22 * b21
+    m12 = 0 + a01 * b02 + a11 * b12 + a21 * b22
+    m02 = 0 + a00 * b02 + a10 * b12 + a20 * b22
+    m20 = 0 + a02 * b00 + a12 * b10 + a22 * b20
+    m10 = 0 + a01 * b00 + a11 * b10 + a21 * b20
+    m01 = 0 + a00 * b01 + a10 * b11 + a20 * b21
+    return 0.5 * (m21 - m12) * k, 0.5 * (m02 - m20) * k, 0.5 * (m10 - m01) * k
+
+
 class TailPlant:
     """Advanced lazily to the time its sensors are read (``advance_to``)."""
 
@@ -111,6 +128,9 @@ class TailPlant:
         self._wn = 2.0 * math.pi * self.cfg.joint_natural_hz
         self._zeta = self.cfg.joint_damping
         self._step_ns = max(1, round(self.cfg.step_ms * 1e6))
+        self._wn2 = self._wn * self._wn  # the joint's coefficients, as advance_to used to form them per call
+        self._c = 2.0 * self._zeta * self._wn
+        self._h_step_s = self._step_ns / 1e9  # a whole sub-step, s
         self._rng = {w: random.Random(f"caudal:{seed}:imu:{w}") for w in ("peduncle", "fluke")}
         self.gamma1_deg = 0.0
         self.gamma2_deg = 0.0
@@ -157,14 +177,15 @@ class TailPlant:
             return
         theta, phi = self.joint_deg()
         x0, x1 = theta * math.cos(math.radians(phi)), theta * math.sin(math.radians(phi))
-        wn2, c = self._wn * self._wn, 2.0 * self._zeta * self._wn
+        wn2, c = self._wn2, self._c
         beta, beta_dot = self._beta, self._beta_dot
         b0, b1 = beta
         v0, v1 = beta_dot
         step = self._step_ns
+        h_step = self._h_step_s
         left = dt_total
         while left > 0:  # the two components are independent: one loop on local variables
-            h = min(left, step) / 1e9
+            h = h_step if left >= step else left / 1e9
             v0 += h * (wn2 * (x0 - b0) - c * v0)
             b0 += h * v0
             v1 += h * (wn2 * (x1 - b1) - c * v1)
@@ -209,9 +230,7 @@ class TailPlant:
         for j, w in enumerate(("peduncle", "fluke")):
             r = r_now[j]
             if r_before is not None:
-                m = imu_pose.matmul(imu_pose.transpose(r_before[j]), r)
-                self._omega[w] = (0.5 * (m[2][1] - m[1][2]) * k, 0.5 * (m[0][2] - m[2][0]) * k,
-                                  0.5 * (m[1][0] - m[0][1]) * k)
+                self._omega[w] = _rate_dps(r_before[j], r, k)
             self._r[w] = r
 
     def state(self) -> TailState:
