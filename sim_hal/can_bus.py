@@ -79,13 +79,14 @@ class LockstepCanBus(can.BusABC):
         if self._is_shutdown:
             raise can.CanOperationError(f"{self.channel_info}: this end was shut down; open a new one to send")
         wire = self.wire
-        # one copy for all receivers (data sliced: Message keeps a bytearray as given), written out rather
-        # than copy.copy to set the stamp, channel and direction in the same construction
-        frame = can.Message(timestamp=wire.clock.now_ns() / 1e9, arbitration_id=msg.arbitration_id,
-                            is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
-                            is_error_frame=msg.is_error_frame, channel=wire.name, dlc=msg.dlc, data=msg.data[:],
-                            is_fd=msg.is_fd, is_rx=True, bitrate_switch=msg.bitrate_switch,
-                            error_state_indicator=msg.error_state_indicator, check=False)
+        # One copy for all receivers (data sliced: Message keeps a bytearray as given), written out rather
+        # than copy.copy to set the stamp, channel and direction in the same construction. Positional, in
+        # Message's parameter order (timestamp, arbitration_id, is_extended_id, is_remote_frame,
+        # is_error_frame, channel, dlc, data, is_fd, is_rx, bitrate_switch, error_state_indicator): a
+        # third cheaper than thirteen keywords, once per frame.
+        frame = can.Message(wire.clock.now_ns() / 1e9, msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame,
+                            msg.is_error_frame, wire.name, msg.dlc, msg.data[:], msg.is_fd, True,
+                            msg.bitrate_switch, msg.error_state_indicator)
         wire.frames += 1
         for end in wire.ends:
             if end is not self:

@@ -123,6 +123,7 @@ class MotorPlant:
         a = p.max_accel_dps2
         mode = self.mode
         pos, vel, acc = self.pos_deg, self.vel_dps, self.accel_dps2
+        dv = 0.0
         if mode == "position":
             target = self.target_deg
             cap = min(self.loop_speed_dps, p.max_speed_rpm * 6.0)
@@ -142,7 +143,6 @@ class MotorPlant:
                 d = copysign(v, e) - vel
                 m = d if d < hi else hi
                 dv = m if m > lo else lo
-                acc = dv / dt
                 vel += dv
                 pos += vel * dt
         else:
@@ -155,9 +155,10 @@ class MotorPlant:
                 d = v_des - vel
                 m = d if d < hi else hi
                 dv = m if m > lo else lo
-                acc = dv / dt
                 vel += dv
                 pos += vel * dt
+        if n > 0:
+            acc = dv / dt  # only the last substep's acceleration is kept: divided once, after the loop
         self.pos_deg, self.vel_dps, self.accel_dps2 = pos, vel, acc
 
     def _substep(self, dt: float) -> None:

@@ -324,3 +324,19 @@ def test_config_refuses_inconsistent_limits() -> None:
         MotorConfig(gear_ratio=20.0, max_speed_rpm=300.0)
     with pytest.raises(ValueError, match="silent_after_ms"):
         replace(MotorConfig(), reply_timeout_ms=100.0)
+
+
+@pytest.mark.parametrize("mode,value", [("position", 40.0), ("position", -0.01), ("speed", 900.0), ("power", -300), ("off", 0)])
+def test_plant_substep_loop_matches_one_substep_at_a_time_bit_for_bit(mode: str, value: float) -> None:
+    from sim_hal.ht_motor_plant import MotorPlant
+
+    fast, slow = MotorPlant(MotorPlantConfig()), MotorPlant(MotorPlantConfig())
+    for pl in (fast, slow):
+        pl.vel_dps = 500.0
+        pl.command(mode, value)
+    dt = fast._dt
+    for n in (1, 3, 10, 7, 1, 25):
+        fast._substeps(n, dt)
+        for _ in range(n):
+            slow._substep(dt)
+        assert (fast.pos_deg, fast.vel_dps, fast.accel_dps2) == (slow.pos_deg, slow.vel_dps, slow.accel_dps2)

@@ -35,7 +35,7 @@ class Decoded:
     command: str
     code: int
     motor_id: int
-    values: Mapping[str, Value]
+    values: dict[str, Value]  # a fresh dict per decode
 
 
 class _Layout:
@@ -130,7 +130,8 @@ class Codec:
         n = layout.struct.size
         if len(data) < n:
             raise CodecError(f"{c.name} {what} (id 0x{arbitration_id:03X}) needs {n} data bytes, got {len(data)}")
-        raws = layout.struct.unpack_from(bytes(data), 0)  # extra padding bytes are ignored
+        buf = data if isinstance(data, (bytes, bytearray)) else bytes(data)  # a Message's bytearray: no copy
+        raws = layout.struct.unpack_from(buf, 0)  # extra padding bytes are ignored
         values = {name: (r if scale is None else r * scale) for (name, scale), r in zip(layout.scales, raws)}
         return Decoded(c.name, c.code, motor_id, values)
 

@@ -303,13 +303,14 @@ class HtMotor:
         tx_ns = self.replies.received(d.code, now)
         self.faults.pop("silent", None)
         self._update(d.command, d.values, now, tx_ns)
-        return Reply(d.command, dict(d.values), now, None if tx_ns is None else now - tx_ns)
+        # d.values is the decoder's fresh dict, held by nothing else: the reply takes it as it is
+        return Reply(d.command, d.values, now, None if tx_ns is None else now - tx_ns)
 
     def _update(self, command: str, v: Any, now: int, tx_ns: int | None) -> None:
         s = self.state
         # by the reply's fields, not by command: the table says which command answers with what
         if "multi_turn_counts" in v:
-            self.state = _replace(s, angle_deg=v["multi_turn_counts"] / self._cpd,
+            self.state = replace_state(s, angle_deg=v["multi_turn_counts"] / self._cpd,
                                   speed_rpm=self._sign * v["speed_rpm"] / self.cfg.gear_ratio,
                                   single_turn_counts=v["single_turn_counts"],
                                   multi_turn_counts=v["multi_turn_counts"], position_ns=now,
@@ -317,7 +318,7 @@ class HtMotor:
             if command == "motor_off" and self.mode == "off" and self._off_sent_ns is not None:
                 self.off_confirmed = True
         elif "fault_code" in v:
-            self.state = _replace(s, voltage_v=v["voltage_v"], current_a=v["current_a"], temperature_c=v["temperature_c"],
+            self.state = replace_state(s, voltage_v=v["voltage_v"], current_a=v["current_a"], temperature_c=v["temperature_c"],
                                   fault_code=v["fault_code"], run_state=v["run_state"], status_ns=now)
             code = v["fault_code"]
             if code:
@@ -327,9 +328,9 @@ class HtMotor:
             else:
                 self.faults.pop("motor-fault", None)
         elif command == "position_loop_speed":
-            self.state = _replace(s, loop_speed_rpm=v["speed_rpm"] / self.cfg.gear_ratio)
+            self.state = replace_state(s, loop_speed_rpm=v["speed_rpm"] / self.cfg.gear_ratio)
         elif command == "set_origin":
-            self.state = _replace(s, origin_ok=v["ok"] == 1)
+            self.state = replace_state(s, origin_ok=v["ok"] == 1)
 
     def _check_silence(self, now: int) -> None:
         quiet = self.replies.silent_for_ns(now)
@@ -395,7 +396,3 @@ def _finite(name: str, x: float) -> float:
     if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
         raise MotorCommandError(f"{name} must be a finite number, got {x!r}")
     return float(x)
-
-
-def _replace(s: MotorState, **kw: Any) -> MotorState:
-    return replace_state(s, **kw)
