@@ -49,12 +49,15 @@ class Firmware:
             on_task_error=self._task_error,
         )
         self._overrun_tick: dict[str, int] = {}  # task -> tick of its last overrun (while its fault is active)
+        self._clock_stalled = False  # whether this firmware has the clock-stalled fault reported (and not cleared)
         self.scheduler.add_before_tick(self._set_time)
 
     # ---- hooks ---------------------------------------------------------------
     def _set_time(self, tick: int, now_ns: int) -> None:
         self.supervisor.now_s = tick * self.scheduler.tick_ns / 1e9
-        self._check_clock(now_ns)
+        # every tick: the clock check's common case (on time, no fault to clear) without a call
+        if self._clock_stalled or self.ports.clock.now_ns() < now_ns:
+            self._check_clock(now_ns)
         if self._overrun_tick:
             quiet = round(self.scheduler.base_tick_hz)  # 1 s without an overrun clears a task's fault
             for name, k in list(self._overrun_tick.items()):
@@ -66,10 +69,12 @@ class Firmware:
         """After the scheduler's wait the clock is at or past the tick's deadline; behind it, it has stalled."""
         behind_ns = deadline_ns - self.ports.clock.now_ns()
         if behind_ns > 0:
+            self._clock_stalled = True
             self.supervisor.report("clock-stalled", f"the clock is {behind_ns / 1e6:.3f} ms behind the tick's deadline "
                                    "(stopped or went back): timestamps and watchdogs cannot be trusted", "safe-stop",
                                    source="scheduler")
-        elif self.supervisor.active("clock-stalled"):
+        elif self._clock_stalled:
+            self._clock_stalled = False
             self.supervisor.clear("clock-stalled")
 
     def _overrun(self, name: str, detail: str) -> None:

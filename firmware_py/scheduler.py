@@ -11,6 +11,7 @@ can while every task sees the same timestamps on every run.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -25,6 +26,7 @@ OverrunPolicy = Literal["count", "warn", "fault"]
 LatePolicy = Literal["skip", "catch-up"]
 TickHook = Callable[[int, int], None]  # (tick, now_ns)
 WARN_AFTER_CONSECUTIVE = 3
+MAX_PLANNED_TICKS = 10_000  # the longest hyperperiod (in ticks) whose due lists are precomputed
 
 
 class SchedulerError(Exception):
@@ -117,6 +119,7 @@ class Scheduler:
         self.on_fault = on_fault
         self.on_task_error = on_task_error
         self._entries: list[_Entry] = []
+        self._due: list[list[_Entry]] = []  # by tick % hyperperiod: the entries due, in priority order
         self._before: list[TickHook] = []
         self._after: list[TickHook] = []
         self.tick = 0
@@ -145,6 +148,22 @@ class Scheduler:
         self._entries.append(_Entry(spec, ticks))
         # stable sort: equal priorities keep table order, as ArduPilot's table does
         self._entries.sort(key=lambda e: e.spec.priority)
+        self._plan()
+
+    def _plan(self) -> None:
+        """Precompute, for each tick of the table's hyperperiod, the entries due on it.
+
+        A tick then looks its list up instead of testing every row. A table whose
+        hyperperiod exceeds ``MAX_PLANNED_TICKS`` (periods with no small common multiple)
+        gets no plan: :meth:`step` tests each row, as it would anyway.
+        """
+        hyper = 1
+        for e in self._entries:
+            hyper = math.lcm(hyper, e.period_ticks)
+            if hyper > MAX_PLANNED_TICKS:
+                self._due = []
+                return
+        self._due = [[e for e in self._entries if (k - e.phase) % e.period_ticks == 0] for k in range(hyper)]
 
     @property
     def tasks(self) -> list[TaskSpec]:
@@ -165,38 +184,46 @@ class Scheduler:
 
     def step(self) -> None:
         """Wait for the next tick's deadline, then run what is due."""
+        clock = self.clock
         if self._t0_ns is None:
-            self._t0_ns = self.clock.now_ns()
+            self._t0_ns = clock.now_ns()
         deadline = self._t0_ns + self.tick * self.tick_ns
-        self.clock.sleep_until_ns(deadline)
-        now = self.clock.now_ns()
-        late_ns = now - deadline
-        self.tick_lateness_us.add(late_ns / 1e3)
+        clock.sleep_until_ns(deadline)
+        late_ns = clock.now_ns() - deadline
+        if late_ns:
+            self.tick_lateness_us.add(late_ns / 1e3)
+        else:
+            self.tick_lateness_us.add_zero()  # every lockstep tick
         k = self.tick
         for hook in self._before:
             hook(k, deadline)
+        # looked up after the hooks: a hook may add a task that is due on this very tick
+        due = self._due
+        if due:
+            entries = due[k % len(due)]
+        else:
+            entries = [e for e in self._entries if (k - e.phase) % e.period_ticks == 0]
         perf = time.perf_counter_ns
-        realtime = self.clock.realtime
-        for e in self._entries:
-            if (k - e.phase) % e.period_ticks:
-                continue
+        realtime = clock.realtime
+        for e in entries:
             st = e.stats
-            t_start = perf()
             if realtime:
-                st.late_us.add((self.clock.now_ns() - deadline) / 1e3)
+                st.late_us.add((clock.now_ns() - deadline) / 1e3)
             else:
                 st.late_us.add_zero()
+            spec = e.spec
+            t_start = perf()
             try:
-                e.spec.run(deadline)
+                spec.run(deadline)
             except Exception as exc:  # noqa: BLE001 - a task's crash is a fault, not the loop's end
                 st.errors += 1
                 if self.on_task_error is None:
                     raise
-                self.on_task_error(e.spec.name, exc)
+                self.on_task_error(spec.name, exc)
             dt_us = (perf() - t_start) / 1e3
             st.runs += 1
             st.run_us.add(dt_us)
-            if dt_us > e.spec.budget_us:
+            if dt_us > spec.budget_us:
                 self._overrun(e, dt_us)
             else:
                 st.consecutive = 0
@@ -204,7 +231,7 @@ class Scheduler:
             hook(k, deadline)
         self.tick += 1
         if realtime and self.late_policy == "skip":
-            behind = (self.clock.now_ns() - self._t0_ns) // self.tick_ns - self.tick
+            behind = (clock.now_ns() - self._t0_ns) // self.tick_ns - self.tick
             if behind > 0:
                 self.skipped_ticks += behind
                 self.tick += behind

@@ -45,6 +45,9 @@ class ServoPlant:
         self.accepted_pulse_us: float | None = None
         self._last_ns: int | None = None
         self.invalid_pulses = 0
+        self._lag_key: tuple[float, float] | None = None  # (dt, time_constant_s) of the factor below
+        self._lag = 0.0  # 1 - exp(-dt / time_constant_s): the same every lockstep tick
+        self._push_angle: Any = None  # world.tail.set_gamma1_deg, looked up until the world has a tail
 
     def step(self, now_ns: int) -> None:
         c = self.cfg
@@ -56,16 +59,27 @@ class ServoPlant:
                 if self.accepted_pulse_us is None or abs(p - self.accepted_pulse_us) > c.deadband_us:
                     self.accepted_pulse_us = p
                 t = (self.accepted_pulse_us - c.neutral_us) * c.deg_per_us
-                self.target_deg = min(max(t, c.min_angle_deg), c.max_angle_deg)
+                t = c.min_angle_deg if t < c.min_angle_deg else t  # (comparisons, not min/max calls:
+                self.target_deg = c.max_angle_deg if t > c.max_angle_deg else t  # this runs at 1 kHz)
             else:
                 self.invalid_pulses += 1
         err = self.target_deg - self.angle_deg
-        move = err if c.time_constant_s <= 0 else err * (1.0 - math.exp(-dt / c.time_constant_s))
+        if c.time_constant_s <= 0:
+            move = err
+        else:
+            key = (dt, c.time_constant_s)
+            if key != self._lag_key:
+                self._lag_key, self._lag = key, 1.0 - math.exp(-dt / c.time_constant_s)
+            move = err * self._lag
         lim = c.speed_deg_per_s * dt
-        self.angle_deg += min(max(move, -lim), lim)
-        tail = getattr(self.world, "tail", None)
-        if tail is not None and hasattr(tail, "set_gamma1_deg"):
-            tail.set_gamma1_deg(self.angle_deg)
+        self.angle_deg += lim if move > lim else -lim if move < -lim else move
+        push = self._push_angle
+        if push is None:
+            tail = getattr(self.world, "tail", None)
+            if tail is None or not hasattr(tail, "set_gamma1_deg"):
+                return
+            push = self._push_angle = tail.set_gamma1_deg
+        push(self.angle_deg)
 
     def close(self) -> None:
         """Nothing to release."""

@@ -47,6 +47,8 @@ __all__ = ["COUPLINGS", "CpgCommand", "CpgCommandError", "CpgLimits", "CpgParams
 
 Coupling = Literal["default", "seed"]
 COUPLINGS: tuple[str, ...] = ("default", "seed")
+_sqrt = math.sqrt
+_isfinite = math.isfinite
 _SEED_KICK_DEG = 0.1  # eq. 8 with the seed coupling has the origin as a fixed point: start off it (x only, output stays 0)
 
 
@@ -211,7 +213,7 @@ class HopfCpg:
 
     def step(self, dt_s: float) -> None:
         """Advance by ``dt_s`` seconds (finite, > 0); any step size is stable."""
-        if not (dt_s > 0.0 and math.isfinite(dt_s)):
+        if not (dt_s > 0.0 and _isfinite(dt_s)):
             raise ValueError(f"cpg step dt_s = {dt_s!r}: give a finite time step > 0 s")
         if self._s < 1.0:
             self._advance_transition(dt_s)
@@ -231,7 +233,7 @@ class HopfCpg:
                     uy = ar1 * y1 - ai1 * x1 + ar2 * y2 - ai2 * x2
                     nu2 = ux * ux + uy * uy
                     if nu2 > 1e-30:
-                        inv = 1.0 / math.sqrt(nu2)
+                        inv = 1.0 / _sqrt(nu2)
                         ux *= inv
                         uy *= inv
                     else:  # no phase yet (at rest): start at phase 0
@@ -247,13 +249,17 @@ class HopfCpg:
                 # the oscillators' own flow, exact: rotation, then |z|^2 in closed form
                 x1, y1 = cr * x1 - sr * y1, sr * x1 + cr * y1
                 x2, y2 = cr * x2 - sr * y2, sr * x2 + cr * y2
-                s = 1.0 / math.sqrt(e1 + (x1 * x1 + y1 * y1) * g1)
+                s = 1.0 / _sqrt(e1 + (x1 * x1 + y1 * y1) * g1)
                 x1 *= s
                 y1 *= s
-                s = 1.0 / math.sqrt(e2 + (x2 * x2 + y2 * y2) * g2)
+                s = 1.0 / _sqrt(e2 + (x2 * x2 + y2 * y2) * g2)
                 x2 *= s
                 y2 *= s
         self.x1, self.y1, self.x2, self.y2 = x1, y1, x2, y2
+        # the biases slew toward the command, at most lim per step
         lim = self.params.bias_slew_dps * dt_s
-        self.b1 += max(-lim, min(lim, self._cmd.bias1_deg - self.b1))
-        self.b2 += max(-lim, min(lim, self._cmd.bias2_deg - self.b2))
+        cmd = self._cmd
+        d = cmd.bias1_deg - self.b1
+        self.b1 += lim if d > lim else -lim if d < -lim else d
+        d = cmd.bias2_deg - self.b2
+        self.b2 += lim if d > lim else -lim if d < -lim else d

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from firmware_py.config.control import IkConfig
-from firmware_py.models.kinematics import KinematicParams, joint_from_drive_deg
+from firmware_py.models.kinematics import KinematicParams
 from firmware_py.profiles.common import BuildContext, Parts, task
 from firmware_py.supervisor import Supervisor
 from firmware_py.tasks.live import Kind, RampedRange, reconfigure_owned
@@ -102,7 +102,11 @@ class IkTask:
         if c1 or c2:
             self._count(c1, c2, r1, r2)
         self._was1, self._was2 = c1, c2
-        theta, phi = joint_from_drive_deg(g1, g2, self.kin)
+        # joint_from_drive_deg(g1, g2, self.kin) written out with the gains cached (the same
+        # arithmetic; the call recomputed both gains, each with a cosine, on every tick)
+        xi1, xi2 = g1 / self._g1, g2 / self._g2
+        theta = math.hypot(xi1, xi2)
+        phi = math.degrees(math.atan2(xi2, xi1) if theta > 0.0 else 0.0)
         self.last = IkSetpoint(g1, g2, c1, c2, r1, r2, theta, phi)
         self.setpoints += 1
         self.topics.publish("ik.setpoint", self.last, now_ns)
