@@ -5,8 +5,8 @@ Why not python-can's ``virtual`` interface here: it is built for threads. Every
 ``time.time()`` and puts it in a locked ``queue.Queue``; every ``recv(timeout=0)``
 goes through that queue's lock and ``BusABC.recv``'s wall-clock timeout loop.
 In lockstep there are no threads (one tick runs devices then tasks, in order), so
-the locks buy nothing, the copies cost ~4 µs a frame per end, and the wall-clock
-stamps are the only non-deterministic thing a sniffer sees. This bus gives the
+the locks buy nothing, the deep copies cost ~4 µs a frame per end, and the
+wall-clock stamps make a sniffer's log differ from run to run. This bus gives the
 same behaviour the callers rely on for a fraction of the cost:
 
 - each ``send`` makes **one** copy of the frame (the sender may reuse its message),
@@ -33,13 +33,10 @@ to it through ``SimWorld.open_can``.
 """
 from __future__ import annotations
 
-import logging
 from collections import deque
 from typing import Any, Protocol
 
 import can
-
-log = logging.getLogger(__name__)
 
 
 class _Clock(Protocol):
@@ -129,6 +126,6 @@ def _own_copy(frame: can.Message) -> can.Message:
     """The sender's own echo of ``frame`` (``is_rx=False``, as python-can's buses mark it)."""
     return can.Message(timestamp=frame.timestamp, arbitration_id=frame.arbitration_id,
                        is_extended_id=frame.is_extended_id, is_remote_frame=frame.is_remote_frame,
-                       is_error_frame=frame.is_error_frame, channel=frame.channel, dlc=frame.dlc, data=frame.data,
+                       is_error_frame=frame.is_error_frame, channel=frame.channel, dlc=frame.dlc, data=frame.data[:],
                        is_fd=frame.is_fd, is_rx=False, bitrate_switch=frame.bitrate_switch,
                        error_state_indicator=frame.error_state_indicator, check=False)
