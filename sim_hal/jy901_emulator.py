@@ -149,13 +149,17 @@ class Jy901Emulator:
         elapsed = max(0, now_ns - self._t_ns)
         self._t_ns = now_ns
         self.tail.advance_to(now_ns)
-        baud = p.BAUD_CODES[self.regs[p.REG_BAUD]]
-        mismatch = self.cfg.baud_mismatch == "garble" and self.line.host_baud() not in (None, baud)
-        self._receive(now_ns, elapsed, mismatch, baud)
+        baud = p.BAUD_CODES[self.regs[p.REG_BAUD]]  # the rate this step started at: what a mismatch is against
+        self._receive(now_ns, elapsed, baud)
         self._produce(now_ns)
-        self._send(elapsed, mismatch, p.BAUD_CODES[self.regs[p.REG_BAUD]])  # a command may have switched it
+        self._send(elapsed, baud, p.BAUD_CODES[self.regs[p.REG_BAUD]])  # a command may have switched it
 
-    def _receive(self, now_ns: int, elapsed: int, mismatch: bool, baud: int) -> None:
+    def _mismatch(self, baud: int) -> bool:
+        """The two ends are at different bit rates (the device at ``baud``): bytes arrive garbled.
+        Asked only when bytes go over the line (the host's rate does not change during a step)."""
+        return self.cfg.baud_mismatch == "garble" and self.line.host_baud() not in (None, baud)
+
+    def _receive(self, now_ns: int, elapsed: int, baud: int) -> None:
         # the line's pace: whole bytes of the bits that elapsed, the rest carried to the next step
         n, self._rx_acc = divmod(self._rx_acc + elapsed * baud, _BYTE_BITS_NS)
         data = self.line.read(n)
@@ -164,7 +168,7 @@ class Jy901Emulator:
         if not data:
             return
         self.counters_["bytes_received"] += len(data)
-        if mismatch:
+        if self._mismatch(baud):
             data = self._garble(data)
         for c in self.commands.feed(data):
             self.counters_["commands"] += 1
@@ -185,7 +189,7 @@ class Jy901Emulator:
             if not self.muted:
                 self._queue_set(now_ns)
 
-    def _send(self, elapsed: int, mismatch: bool, baud: int) -> None:
+    def _send(self, elapsed: int, step_baud: int, baud: int) -> None:
         n, acc = divmod(self._tx_acc + elapsed * baud, _BYTE_BITS_NS)
         tx = self._tx
         if len(tx) < n or self.muted:
@@ -194,7 +198,7 @@ class Jy901Emulator:
         if not tx or self.muted:
             return
         chunk = bytes(tx[:n])
-        if mismatch:
+        if chunk and self._mismatch(step_baud):
             chunk = self._garble(chunk)
         written = self.line.write(chunk) if chunk else 0
         del tx[:written]
