@@ -63,7 +63,7 @@ class TaskReport:
 
 
 class TaskStats:
-    """Per-task counters and histograms, fixed memory."""
+    """Per-task counters and histograms, fixed memory (``late_us`` on a virtual clock: as of the last report)."""
 
     __slots__ = ("runs", "overruns", "errors", "run_us", "late_us", "overrun_logged", "consecutive")
 
@@ -207,10 +207,8 @@ class Scheduler:
         realtime = clock.realtime
         for e in entries:
             st = e.stats
-            if realtime:
+            if realtime:  # (in lockstep every start is on time: the zeros are added as reported, _late_us)
                 st.late_us.add((clock.now_ns() - deadline) / 1e3)
-            else:
-                st.late_us.add_zero()
             spec = e.spec
             t_start = perf()
             try:
@@ -268,10 +266,22 @@ class Scheduler:
             self.wall_s += time.perf_counter() - w0
 
     # ---- reporting -----------------------------------------------------------
+    def _late_us(self, st: TaskStats) -> LogHistogram:
+        """A task's start-lateness histogram, up to date.
+
+        On a virtual clock every activation starts exactly on its deadline, so the tick
+        does not add a zero per activation (a call each, ~10 % of the scheduler's own time
+        per tick): the zeros of the runs not yet counted are added here, in one go.
+        """
+        if not self.clock.realtime:
+            st.late_us.add_zeros(st.runs - st.late_us.count)
+        return st.late_us
+
     def reports(self) -> list[TaskReport]:
         out = []
         for e in self._entries:
             st = e.stats
+            self._late_us(st)
             out.append(TaskReport(
                 name=e.spec.name, period_s=e.spec.period_s, priority=e.spec.priority,
                 budget_us=e.spec.budget_us, runs=st.runs, overruns=st.overruns, errors=st.errors,

@@ -46,6 +46,15 @@ class LogHistogram:
             self.min = 0.0
         self._counts[0] += 1
 
+    def add_zeros(self, n: int) -> None:
+        """``add(0.0)`` ``n`` times, in one call."""
+        if n <= 0:
+            return
+        self.count += n
+        if self.min > 0.0:
+            self.min = 0.0
+        self._counts[0] += n
+
     def quantile(self, q: float) -> float:
         """The q-quantile (0..1); 0.0 with no samples."""
         if self.count == 0:
