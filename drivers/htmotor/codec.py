@@ -138,6 +138,16 @@ class Codec:
 
 def _to_raw(command: str, f: Field, value: Value, lo: int, hi: int, scale: float | None) -> int:
     """The raw integer of ``value`` for field ``f`` (``scale`` None: an integer field), range ``lo..hi``."""
+    # The two cases of nearly every frame first (an int for an integer field, a finite float for a
+    # scaled one, in range): the same result as the checks below, with one type test instead of four.
+    kind = type(value)
+    if scale is None and kind is int:
+        if lo <= value <= hi:
+            return value
+    elif scale is not None and kind is float and math.isfinite(value):
+        raw = round(value / scale)
+        if lo <= raw <= hi:
+            return raw
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise CodecError(f"{command}.{f.name} = {value!r} is not a number")
     if scale is None:
