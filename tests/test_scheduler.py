@@ -176,3 +176,51 @@ def test_log_histogram_quantiles_are_within_a_bin():
     assert h.quantile(0.99) == pytest.approx(9900, rel=0.03)
     assert h.max == 10000.0
     assert LogHistogram().quantile(0.5) == 0.0
+
+
+def _activations(periods_ms, phases, seconds=0.2):
+    runs = {f"t{i}": [] for i in range(len(periods_ms))}
+    tasks = [spec(f"t{i}", p / 1e3, i, lambda t, n=f"t{i}": runs[n].append(t), phase=ph)
+             for i, (p, ph) in enumerate(zip(periods_ms, phases))]
+    s = Scheduler(VirtualClock(), tasks)
+    s.run(duration_s=seconds)
+    return s, runs
+
+
+def test_a_table_too_long_to_plan_runs_the_same_activations(monkeypatch):
+    """Rows due per tick come from a precomputed plan over the hyperperiod; past the cap each
+    row is tested every tick. Both give the activations the periods and phases ask for."""
+    import firmware_py.scheduler as mod
+    periods, phases = [1, 2, 7, 11, 13], [0, 1, 3, 5, 12]
+    planned, runs = _activations(periods, phases)
+    assert len(planned._due) == 2 * 7 * 11 * 13
+    monkeypatch.setattr(mod, "MAX_PLANNED_TICKS", 100)
+    unplanned, runs2 = _activations(periods, phases)
+    assert unplanned._due == []
+    assert runs == runs2
+    for i, (p, ph) in enumerate(zip(periods, phases)):
+        assert runs[f"t{i}"] == [k * 1_000_000 for k in range(200) if k % p == ph % p]
+
+
+def test_a_task_added_by_a_before_tick_hook_runs_on_that_tick():
+    """(The fault injector adds its overrunning task from the world's step, phase = this tick.)"""
+    ran = []
+    s = Scheduler(VirtualClock(), [spec("a", 0.001, 1, lambda t: None)])
+
+    def hook(k, t):
+        if k == 5:
+            s.add_task(spec("late", 0.003, 0, lambda t: ran.append(t), phase=k))
+
+    s.add_before_tick(hook)
+    s.run(duration_s=0.012)
+    assert ran == [5_000_000, 8_000_000, 11_000_000]
+
+
+def test_lockstep_start_lateness_counts_every_run():
+    s, _ = _activations([1, 10], [0, 0], seconds=0.05)
+    a, b = s.reports()
+    assert (a.runs, b.runs) == (50, 5)
+    assert [st.late_us.count for st in (e.stats for e in s._entries)] == [50, 5]
+    assert a.late_us_p50 == a.late_us_max == 0.0
+    s.run(duration_s=0.01)
+    assert s.reports()[0].runs == 60 and s._entries[0].stats.late_us.count == 60
