@@ -168,6 +168,25 @@ def test_write_failure_requests_a_safe_stop():
     assert r.ctx.supervisor.stop_request is not None and r.task.counters()["write_errors"] == 1
 
 
+def test_write_failure_clears_when_a_write_succeeds_again():
+    r = _Rig()
+    r.tick(gamma=5.0)
+    r.pwm.fail_writes = True
+    r.ctx.supervisor.now_s = 0.02
+    r.tick(gamma=6.0)
+    r.tick(gamma=7.0)  # still failing: counted, still active
+    assert r.ctx.supervisor.active_names() == ["servo-write-failed"] and r.task.counters()["write_errors"] == 2
+    r.pwm.fail_writes = False
+    r.ctx.supervisor.now_s = 0.04
+    r.tick(gamma=7.0)
+    assert r.pwm.pulse_ns == ServoEncoder(ServoConfig()).encode(7.0).pulse_ns
+    assert not r.ctx.supervisor.active("servo-write-failed")
+    (rec,) = r.ctx.supervisor.as_dicts()
+    assert rec["name"] == "servo-write-failed" and rec["detected_at_s"] == 0.02 and rec["cleared_at_s"] == 0.04
+    r.tick(gamma=8.0)  # a later good write does not clear it twice
+    assert r.ctx.supervisor.cleared == [("servo-write-failed", 0.04)]
+
+
 # ---- the plant -------------------------------------------------------------------
 class _Tail:
     def __init__(self):

@@ -176,6 +176,8 @@ class ServoTask:
             elif pulse_ns != self._pulse_ns or not self.port.enabled:
                 self.port.write_pulse_ns(pulse_ns)
             self._pulse_ns = pulse_ns
+            if self.ctx.supervisor.active("servo-write-failed"):  # writes work again
+                self.ctx.supervisor.clear("servo-write-failed")
         except Exception as exc:  # noqa: BLE001 - a failed write: stop safely, the servo holds its last pulse
             self.write_errors += 1
             self.ctx.supervisor.report("servo-write-failed", f"PWM write failed: {type(exc).__name__}: {exc}",
@@ -185,6 +187,8 @@ class ServoTask:
         try:
             if self.port.enabled:
                 self.port.enable(False)
+                if self.ctx.supervisor.active("servo-write-failed"):
+                    self.ctx.supervisor.clear("servo-write-failed")
         except Exception as exc:  # noqa: BLE001
             self.write_errors += 1
             self.ctx.supervisor.report("servo-write-failed", f"PWM disable failed: {exc}", "log", source=self.name)
