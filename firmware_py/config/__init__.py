@@ -7,7 +7,6 @@ driver are declared next to it and listed in :class:`RobotConfig`.
 """
 from __future__ import annotations
 
-import dataclasses
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -74,10 +73,6 @@ def load_config(path: str | Path | None = None, profile: str | None = None) -> R
         table.setdefault("robot", {})
         table["robot"] = {**table["robot"], "profile": profile}
     return parse_config(table, source)
-
-
-def replace_section(cfg: RobotConfig, **sections: Any) -> RobotConfig:
-    return dataclasses.replace(cfg, **sections)
 
 
 def dump_config(cfg: RobotConfig, extra: dict[str, Any] | None = None) -> str:

@@ -91,18 +91,6 @@ class ImuTask:
         self._fault_port = f"imu-port:{name}"
         self._fault_line = f"imu-line:{name}"
 
-    @property
-    def fault_stale(self) -> str:
-        return self._fault_stale
-
-    @property
-    def fault_port(self) -> str:
-        return self._fault_port
-
-    @property
-    def fault_line(self) -> str:
-        return self._fault_line
-
     # ---- the task ------------------------------------------------------------------------
     def run(self, now_ns: int) -> None:
         if self._t0_ns is None:
@@ -131,7 +119,7 @@ class ImuTask:
     def _port_failed(self, now_ns: int, detail: str) -> None:
         self.port_errors += 1
         self._next_open_ns = now_ns + _REOPEN_NS
-        self.supervisor.report(self.fault_port, f"{self.port_name}: {detail}", self.cfg.fault_action, source=self.name)
+        self.supervisor.report(self._fault_port, f"{self.port_name}: {detail}", self.cfg.fault_action, source=self.name)
 
     def _poll(self, now_ns: int) -> None:
         dev = self.device
@@ -176,13 +164,13 @@ class ImuTask:
         bad = p.checksum_errors + p.bytes_skipped
         if bad > self._bad_bytes and self._frames and not dev.configuring:
             self._bad_ns = now_ns
-            self.supervisor.report(self.fault_line, f"{self.port_name}: {bad - self._bad_bytes} bad bytes "
+            self.supervisor.report(self._fault_line, f"{self.port_name}: {bad - self._bad_bytes} bad bytes "
                                    f"({p.checksum_errors} checksum errors, {p.bytes_skipped} bytes skipped so far): "
                                    "a noisy line or a wrong baud rate; the frames that check out are used",
                                    "log", source=self.name)
         elif self._bad_ns is not None and now_ns - self._bad_ns > _LINE_QUIET_NS:
             self._bad_ns = None
-            self.supervisor.clear(self.fault_line)
+            self.supervisor.clear(self._fault_line)
         self._bad_bytes = bad
 
     def _check_stale(self, now_ns: int) -> None:

@@ -7,7 +7,6 @@ with red lines and the safe stop is shaded, on every time plot.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -136,7 +135,3 @@ def save(fig: Figure, path: Path) -> Path:
 
 def finite(v: np.ndarray) -> np.ndarray:
     return v[np.isfinite(v)]
-
-
-def nice_limit(v: float) -> float:
-    return 10 ** math.ceil(math.log10(max(v, 1e-9)))
