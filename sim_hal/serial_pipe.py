@@ -185,12 +185,7 @@ class PtyPair:
         if self.unplugged:
             return
         self.unplugged = True
-        for fd in (self.master_fd, self.slave_fd):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
-        self.master_fd = self.slave_fd = -1
+        self._close_fds()
         self._unlink()
 
     def replug(self) -> None:
@@ -198,6 +193,14 @@ class PtyPair:
         if self.unplugged:
             self._open_pty()
             self.unplugged = False
+
+    def _close_fds(self) -> None:
+        for fd in (self.master_fd, self.slave_fd):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        self.master_fd = self.slave_fd = -1
 
     def _unlink(self) -> None:
         if self.link is not None:
@@ -227,11 +230,6 @@ class PtyPair:
 
     def close(self) -> None:
         if not self.unplugged:  # unplugged: the descriptors are closed already (their numbers may be reused)
-            for fd in (self.master_fd, self.slave_fd):
-                try:
-                    os.close(fd)
-                except OSError:
-                    pass
-            self.master_fd = self.slave_fd = -1
+            self._close_fds()
             self.unplugged = True
         self._unlink()
