@@ -50,11 +50,15 @@ class ServoConfig:
         if not self.min_angle_deg < self.max_angle_deg:
             raise ValueError(f"servo.min_angle_deg {self.min_angle_deg} must be below max_angle_deg {self.max_angle_deg}")
         for a in (self.min_angle_deg, self.max_angle_deg):
-            p = self.neutral_us + (-a if self.reverse else a) / self.deg_per_us
+            p = self.pulse_us_for(a)
             if not self.min_pulse_us - 1e-9 <= p <= self.max_pulse_us + 1e-9:
                 raise ValueError(
                     f"servo angle limit {a} deg needs a {p:.1f} us pulse, outside {self.min_pulse_us}.."
                     f"{self.max_pulse_us} us; narrow min/max_angle_deg or widen the pulse range")
+
+    def pulse_us_for(self, angle_deg: float) -> float:
+        """The pulse (us, before the pulse-range clamp) that commands ``angle_deg``."""
+        return self.neutral_us + (-angle_deg if self.reverse else angle_deg) / self.deg_per_us
 
     @property
     def frame_period_ns(self) -> int:
@@ -94,8 +98,7 @@ class ServoEncoder:
         clamped = applied != angle_deg
         if clamped:
             self.clamped += 1
-        signed = -applied if c.reverse else applied
-        pulse_us = c.neutral_us + signed / c.deg_per_us
+        pulse_us = c.pulse_us_for(applied)
         pulse_ns = round(min(max(pulse_us, c.min_pulse_us), c.max_pulse_us) * 1000)
         return ServoPulse(float(angle_deg), applied, pulse_ns, clamped)
 
