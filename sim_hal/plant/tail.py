@@ -242,11 +242,6 @@ class TailPlant:
         by, bz = self._beta
         return math.hypot(by, bz), math.degrees(math.atan2(bz, by))
 
-    def true_orientation(self, which: Which) -> Mat3:
-        if self._pose_dirty:
-            self._resolve_poses()
-        return self._r[which]
-
     # ---- sensors -------------------------------------------------------------------------
     def measure(self, which: Which) -> ImuMeasurement:
         """What the ``which`` IMU reads now: truth + bias + seeded noise."""
