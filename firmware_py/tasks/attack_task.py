@@ -56,6 +56,9 @@ class _Rest:
         return imu_pose.relative(self.matrix, m)
 
 
+_TOPIC = {"peduncle": "imu.peduncle", "fluke": "imu.fluke"}  # made once: looked up twice every run
+
+
 class AttackTask:
     name = "attack"
 
@@ -75,7 +78,7 @@ class AttackTask:
         self._last_bend: tuple[Mat3 | None, tuple[float, float]] = (None, (0.0, 0.0))
 
     def _orientation(self, which: str) -> tuple[Mat3 | None, float | None]:
-        r = self.topics.value(f"imu.{which}")
+        r = self.topics.value(_TOPIC[which])
         if not isinstance(r, ImuReading) or r.stale or r.t_ns is None:
             return None, (r.age_ms if isinstance(r, ImuReading) else None)
         if self.cfg.orientation == "quaternion":
