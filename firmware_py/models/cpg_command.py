@@ -47,6 +47,16 @@ class CpgLimits:
             raise ValueError(f"cpg freq_min_hz ({self.freq_min_hz}) must be > 0 and below freq_max_hz ({self.freq_max_hz})")
 
 
+def clip_command(cmd: CpgCommand, limits: CpgLimits) -> CpgCommand:
+    """``cmd`` with its frequency, amplitude and biases brought inside ``limits`` (direction and lag as given)."""
+    def clip(v: float, lo: float, hi: float) -> float:
+        return lo if v < lo else hi if v > hi else v
+    b = limits.bias_max_deg
+    return replace(cmd, freq_hz=clip(cmd.freq_hz, limits.freq_min_hz, limits.freq_max_hz),
+                   amp_deg=clip(cmd.amp_deg, 0.0, limits.amp_max_deg),
+                   bias1_deg=clip(cmd.bias1_deg, -b, b), bias2_deg=clip(cmd.bias2_deg, -b, b))
+
+
 def check_command(cmd: CpgCommand, limits: CpgLimits) -> CpgCommand:
     """``cmd`` with ``dir_deg`` wrapped to [0, 360) and ``lag_deg`` to (-180, 180].
 

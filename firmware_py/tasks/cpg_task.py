@@ -25,7 +25,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from firmware_py.config.control import CpgConfig
-from firmware_py.models.cpg import CpgCommand, CpgCommandError, CpgLimits, HopfCpg
+from firmware_py.models.cpg import CpgCommand, CpgCommandError, HopfCpg
+from firmware_py.models.cpg_command import clip_command
 from firmware_py.profiles.common import BuildContext, Parts, task
 from firmware_py.tasks.live import Kind, reconfigure_owned
 from firmware_py.topics import Topics
@@ -99,7 +100,7 @@ class CpgTask:
         """
         def apply(changed: dict[str, Any]) -> None:
             params = value.params()
-            cmd = _inside(dataclasses.replace(self.command, **{k: v for k, v in changed.items() if k in COMMAND_FIELDS}),
+            cmd = clip_command(dataclasses.replace(self.command, **{k: v for k, v in changed.items() if k in COMMAND_FIELDS}),
                           params.limits)
             if set(changed) <= set(COMMAND_FIELDS):
                 self.set_command(cmd)  # the swing only: the link's validated entry (CpgCommandError refuses it)
@@ -126,16 +127,6 @@ class CpgTask:
     def counters(self) -> dict[str, Any]:
         return {"coupling": self.coupling, "steps": self.steps, "commands_accepted": self.commands_accepted,
                 "commands_refused": self.commands_refused, "reconfigured": self.reconfigured}
-
-
-def _inside(cmd: CpgCommand, lim: CpgLimits) -> CpgCommand:
-    """``cmd`` with its frequency, amplitude and biases brought inside ``lim`` (narrowed limits)."""
-    def clip(v: float, lo: float, hi: float) -> float:
-        return lo if v < lo else hi if v > hi else v
-    b = lim.bias_max_deg
-    return dataclasses.replace(cmd, freq_hz=clip(cmd.freq_hz, lim.freq_min_hz, lim.freq_max_hz),
-                               amp_deg=clip(cmd.amp_deg, 0.0, lim.amp_max_deg),
-                               bias1_deg=clip(cmd.bias1_deg, -b, b), bias2_deg=clip(cmd.bias2_deg, -b, b))
 
 
 def install(ctx: BuildContext, parts: Parts) -> CpgTask:

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, replace
 
 from firmware_py.models.cpg import CpgCommand, CpgLimits, check_command
+from firmware_py.models.cpg_command import clip_command
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,11 +56,7 @@ class CommandSlew:
 
     def clamp(self, cmd: CpgCommand) -> CpgCommand:
         """``cmd`` with frequency, amplitude and biases brought inside the limits (for keys)."""
-        lim = self.limits
-        b = lim.bias_max_deg
-        return replace(cmd, freq_hz=min(max(cmd.freq_hz, lim.freq_min_hz), lim.freq_max_hz),
-                       amp_deg=min(max(cmd.amp_deg, 0.0), lim.amp_max_deg),
-                       bias1_deg=min(max(cmd.bias1_deg, -b), b), bias2_deg=min(max(cmd.bias2_deg, -b), b),
+        return replace(clip_command(cmd, self.limits),
                        dir_deg=cmd.dir_deg % 360.0, lag_deg=math.remainder(cmd.lag_deg, 360.0))
 
     @property
