@@ -79,7 +79,7 @@ def test_cli_synth_calibrate_and_write_config(tmp_path):
                 "--u-off2", "1.58", "--noise-mm", "0.05", "--seed", "3")
     assert r.returncode == 0, r.stderr
     cfg = tmp_path / "robot.toml"
-    cfg.write_text('[robot]\nprofile = "mfc-fish"\n')
+    cfg.write_text('# my fish\n[robot]\nprofile = "mfc-fish"\n')
     r = _strain("calibrate", str(csv_path), "--json", "--write-config", str(cfg))
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout)
@@ -87,6 +87,7 @@ def test_cli_synth_calibrate_and_write_config(tmp_path):
     assert d["rmse_mm"] == pytest.approx(0.05, rel=0.2) and d["written_to"] == str(cfg)
     t = tomllib.loads(cfg.read_text())
     assert t["robot"]["profile"] == "mfc-fish" and t["strain"]["k2_per_v"] == pytest.approx(d["k2_per_v"])
+    assert cfg.read_text().startswith("# my fish\n")  # the rest of the file is kept as written
     r = _strain("calibrate", str(csv_path))
     assert r.returncode == 0 and "eps1 = " in r.stdout
 

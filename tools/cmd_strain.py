@@ -5,19 +5,18 @@ import argparse
 import csv
 import json
 import sys
-import tomllib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tomli_w
 
-from firmware_py.config import ConfigError, load_config, parse_config
+from firmware_py.config import ConfigError, load_config
 from firmware_py.models.spine import GaugeParams, SpineGeometry
 from firmware_py.models.strain_calibration import (
     SEED_MARKERS_MM, CalibrationData, CalibrationError, calibrate, seed_protocol_tests, synthesize,
 )
 from firmware_py.tasks.strain_task import spine_from_gauges
+from tools.experiments.config_edit import set_keys, validate, write_atomically
 
 HELP = "calibrate the strain gauges from marker displacements (eq. 11); make test data; show a spine"
 DESCRIPTION = """\
@@ -85,11 +84,11 @@ def read_csv(path: str) -> CalibrationData:
 
 
 def write_config(path: str, values: dict[str, float]) -> None:
+    """Set ``values`` in ``[strain]`` of ``path``, keeping the rest of the file as written (FILE.bak kept)."""
     p = Path(path)
-    table: dict[str, Any] = tomllib.loads(p.read_text(encoding="utf-8")) if p.exists() else {}
-    table.setdefault("strain", {}).update(values)
-    parse_config(table, str(p))  # never write a file the loader would refuse
-    p.write_text(tomli_w.dumps(table), encoding="utf-8")
+    new = set_keys(p.read_text(encoding="utf-8") if p.exists() else "", "strain", values)
+    validate(new, str(p))  # never write a file the loader would refuse
+    write_atomically(p, new)
 
 
 def _calibrate(args: argparse.Namespace) -> int:
