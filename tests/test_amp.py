@@ -4,12 +4,12 @@ from __future__ import annotations
 import json
 import math
 import subprocess
-import sys
 
 import pytest
 
 from drivers.amd2012 import AmplifierConfig, AmplifierConfigError, Calibration
 from firmware_py.config import ConfigError, parse_config
+from conftest import caudal_cmd
 
 
 def test_spec_default_map():
@@ -54,7 +54,7 @@ def test_direct_construction_refuses_too():
 
 
 def _jog(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "tools.cli", "jog", "amp", *args], capture_output=True, text=True, timeout=60)
+    return subprocess.run([*caudal_cmd(), "jog", "amp", *args], capture_output=True, text=True, timeout=60)
 
 
 @pytest.mark.parametrize("volts, cmpa, pulse_us", [(-500, 11250, 1000.0), (500, 16875, 1500.0), (1500, 22500, 2000.0)])

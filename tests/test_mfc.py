@@ -4,7 +4,6 @@ from __future__ import annotations
 import json
 import math
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -13,6 +12,7 @@ from firmware_py.config import load_config, parse_config
 from firmware_py.models.mfc_drive import DriveCommand, DriveGenerator, DriveLimits, MfcCommandError, bimorph_volts
 from tools.bench_interlock import audit_trace
 from tools.runner import open_session
+from conftest import caudal_cmd
 
 DT = 0.005
 
@@ -116,7 +116,7 @@ def _audits(s, cfg):
 
 
 def test_caudal_run_mfc_fish_ends_with_every_amplifier_at_its_safe_level():
-    r = subprocess.run([sys.executable, "-m", "tools.cli", "run", "--profile", "mfc-fish", "--duration", "2", "--json",
+    r = subprocess.run([*caudal_cmd(), "run", "--profile", "mfc-fish", "--duration", "2", "--json",
                         "--no-progress"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout)

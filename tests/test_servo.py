@@ -4,7 +4,6 @@ from __future__ import annotations
 import json
 import math
 import subprocess
-import sys
 from dataclasses import dataclass
 
 import pytest
@@ -22,6 +21,7 @@ from sim_hal.clock import VirtualClock
 from sim_hal.pwm import RecordingPwm
 from sim_hal.servo_plant import ServoPlant, ServoPlantConfig
 from tools.runner import open_session
+from conftest import caudal_cmd
 
 
 # ---- encoder -------------------------------------------------------------------
@@ -248,7 +248,7 @@ def test_dolphin_sim_servo_follows_the_ik_setpoint_and_stops_at_neutral():
 
 # ---- jog --dry-run ---------------------------------------------------------------
 def _caudal(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "tools.cli", *args], capture_output=True, text=True, timeout=60)
+    return subprocess.run([*caudal_cmd(), *args], capture_output=True, text=True, timeout=60)
 
 
 def test_jog_servo_dry_run_json():

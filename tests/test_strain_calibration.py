@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 import tomllib
 
 import numpy as np
@@ -13,6 +12,7 @@ from firmware_py.models.spine import GaugeParams, SpineGeometry
 from firmware_py.models.strain_calibration import (
     SEED_MARKERS_MM, CalibrationData, CalibrationError, _linear_start, calibrate, seed_protocol_tests, synthesize,
 )
+from conftest import caudal_cmd
 
 TRUE = GaugeParams(k1_per_v=0.0031, u_off1_v=1.52, k2_per_v=0.0022, u_off2_v=1.58)
 
@@ -70,7 +70,7 @@ def test_degenerate_data_are_refused_with_what_to_measure():
 
 
 def _strain(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "tools.cli", "strain", *args], capture_output=True, text=True, timeout=60)
+    return subprocess.run([*caudal_cmd(), "strain", *args], capture_output=True, text=True, timeout=60)
 
 
 def test_cli_synth_calibrate_and_write_config(tmp_path):
