@@ -10,6 +10,18 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def vcan0_reason(how_to_get_it: str) -> str | None:
+    """Why the SocketCAN ``vcan0`` cannot be used here (``how_to_get_it`` says what to do), or None."""
+    import can
+    if not os.path.exists("/sys/class/net/vcan0"):
+        return f"no SocketCAN vcan0 here{how_to_get_it}"
+    try:
+        can.Bus(interface="socketcan", channel="vcan0").shutdown()
+    except (OSError, can.CanError) as exc:
+        return f"vcan0 exists but cannot be opened: {exc}"
+    return None
+
+
 def caudal_cmd() -> list[str]:
     """The installed console script if on PATH next to this python, else the module."""
     exe = Path(sys.executable).with_name("caudal")

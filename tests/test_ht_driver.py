@@ -9,7 +9,6 @@ the frames on.
 from __future__ import annotations
 
 import itertools
-import os
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -25,19 +24,14 @@ from drivers.htmotor.state import MotorBusError, MotorCommandError, MotorNotAnsw
 from sim_hal.clock import VirtualClock
 from sim_hal.ht_motor_emulator import HtMotorEmulator
 from sim_hal.ht_motor_plant import MotorPlantConfig
+from conftest import vcan0_reason
 
 _names = itertools.count(1)
 
 
 def _vcan0_reason() -> str | None:
-    if not os.path.exists("/sys/class/net/vcan0"):
-        return ("no SocketCAN vcan0 here (this kernel has no vcan, or it is not up): "
-                "sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && sudo ip link set up vcan0")
-    try:
-        can.Bus(interface="socketcan", channel="vcan0").shutdown()
-    except (can.CanError, OSError) as exc:
-        return f"vcan0 exists but cannot be opened: {exc}"
-    return None
+    return vcan0_reason(" (this kernel has no vcan, or it is not up): "
+                        "sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && sudo ip link set up vcan0")
 
 
 INTERFACES = [

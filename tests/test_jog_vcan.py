@@ -20,22 +20,13 @@ import pytest
 
 from drivers.htmotor.config import MotorConfig
 from drivers.htmotor.driver import HtMotor
+from conftest import vcan0_reason
 
 pytestmark = [pytest.mark.vcan, pytest.mark.timeout(120)]
 
 
-def _vcan0_reason() -> str | None:
-    if not os.path.exists("/sys/class/net/vcan0"):
-        return ("no SocketCAN vcan0 here: sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && "
-                "sudo ip link set up vcan0, or run: .ci/vcan-vm.sh /work/venv/bin/pytest tests/test_jog_vcan.py")
-    try:
-        can.Bus(interface="socketcan", channel="vcan0").shutdown()
-    except (OSError, can.CanError) as exc:
-        return f"vcan0 exists but cannot be opened: {exc}"
-    return None
-
-
-_REASON = _vcan0_reason()
+_REASON = vcan0_reason(": sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && "
+                       "sudo ip link set up vcan0, or run: .ci/vcan-vm.sh /work/venv/bin/pytest tests/test_jog_vcan.py")
 if _REASON is not None:
     pytestmark.append(pytest.mark.skip(reason=_REASON))
 
