@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mav2
@@ -33,6 +33,7 @@ log = logging.getLogger(__name__)
 
 REPLAN_NS = 1_000_000_000
 PARAMS_PER_RUN = 4  # bounds the activation's cost (4 x ~25 us); 400 parameters/s at 10 ms
+# the link's own streams: heartbeat is sent first in _send; sys_status's build is bound to the task in __init__
 _OWN = (StreamDef("heartbeat", (), mav2.MAVLink_heartbeat_message.unpacker.size, False, lambda t, n: None),
         StreamDef("sys_status", (), mav2.MAVLink_sys_status_message.unpacker.size, False, lambda t, n: None))
 
@@ -103,7 +104,8 @@ class LinkTask:
         self.out = Outbox(transport, self.cfg.system_id, self.cfg.component_id, self.cfg.fluke_component_id, key,
                           self.cfg.signing_link_id, epoch, self.cfg.budget_fraction * self.link_bps, self.period_s)
         self.inbox = Inbox(self, key)
-        self.streams = [_Stream(d, self.signed) for d in (*_OWN, *telemetry_streams())]
+        own = (_OWN[0], replace(_OWN[1], build=lambda topics, now_ns: self._sys_status(now_ns)))  # the link's own counts
+        self.streams = [_Stream(d, self.signed) for d in (*own, *telemetry_streams())]
 
     # ---- the activation ---------------------------------------------------------
     def run(self, now_ns: int) -> None:
@@ -137,7 +139,7 @@ class LinkTask:
         for s in self.streams[1:]:
             if s.rate_hz <= 0 or now_ns < s.next_ns:
                 continue
-            msg = self._sys_status(now_ns) if s.d.name == "sys_status" else s.d.build(self.ctx.topics, now_ns)
+            msg = s.d.build(self.ctx.topics, now_ns)
             if msg is None:
                 s.next_ns = now_ns + s.period_ns
             elif self._emit(s, msg, now_ns) == 0:
