@@ -28,7 +28,7 @@ class Parts:
     actuators: list[Actuator] = field(default_factory=list)
     reporters: list[Reporter] = field(default_factory=list)
     closers: list[Callable[[], None]] = field(default_factory=list)
-    # inputs a safe stop and the summary can use: name -> object with .run(now_ns)
+    # named parts that others look up by name (the link's set_command/reconfigure targets, tools, sim faults)
     objects: dict[str, object] = field(default_factory=dict)
 
 
