@@ -12,6 +12,12 @@ Fault hooks: :meth:`stop_answering` (dead, or replies lost), :meth:`inject_fault
 (a fault code; the motor turns off and refuses motion until cleared),
 :meth:`set_reply_delay_ms` (late replies).
 
+When its CAN interface goes down (``ip link set vcan0 down``: python-can raises
+``CanOperationError``) the emulator does not stop: it logs once what happened
+and how to bring the interface back, counts ``bus_errors``, keeps its plant
+running and takes frames again as soon as the interface is up (the firmware
+sees a motor that went silent and came back, as on a cut bus).
+
 Run on its own against SocketCAN (another process drives it)::
 
     python -m sim_hal.ht_motor_emulator --interface socketcan --channel vcan0
@@ -54,7 +60,8 @@ class HtMotorEmulator:
         self.answering = True
         self.acting = True
         self.extra_delay_ns = 0
-        self.counts = {"requests": 0, "replies": 0, "ignored": 0, "bad_frames": 0, "refused": 0}
+        self.counts = {"requests": 0, "replies": 0, "ignored": 0, "bad_frames": 0, "refused": 0, "bus_errors": 0}
+        self.bus_down_since_ns: int | None = None  # the interface failed then and has not worked since
         # commands answered with the status layout (voltage first), the others with their own
         self._status_replies = frozenset(c.name for c in codec.protocol.commands
                                          if c.reply and c.reply[0].name == "voltage_v")
@@ -96,9 +103,35 @@ class HtMotorEmulator:
         rx_ns = now_ns if self._last_ns is None else self._last_ns
         if self._last_ns is None:
             self._last_ns = now_ns
-        while (msg := self.bus.recv(timeout=0)) is not None:
+        while (msg := self._recv(0.0)) is not None:
             self.handle(msg, rx_ns)
         self.advance(now_ns)
+
+    # ---- the bus going down and up ---------------------------------------------------
+    def _recv(self, timeout_s: float) -> can.Message | None:
+        try:
+            msg = self.bus.recv(timeout=timeout_s)
+        except can.CanOperationError as exc:
+            self._bus_failed(exc)
+            return None
+        if msg is not None and self.bus_down_since_ns is not None:
+            self._bus_back()
+        return msg
+
+    def _bus_failed(self, exc: BaseException) -> None:
+        self.counts["bus_errors"] += 1
+        if self.bus_down_since_ns is None:
+            self.bus_down_since_ns = self._last_ns or 0  # the emulator's own time: no wall clock in lockstep
+            ch = next((c for c in (getattr(self.bus, "channel", None), getattr(self.bus, "channel_id", None))
+                       if isinstance(c, str)), self.bus.channel_info)  # socketcan's "vcan0", virtual's name
+            log.error("emulated motor: its CAN interface %s failed (%s): the interface is down or gone. Frames are "
+                      "lost until it is up again: sudo ip link set %s up (for vcan: sudo modprobe vcan && sudo ip "
+                      "link add dev %s type vcan first if it was deleted). Still serving, retrying.", ch, exc, ch, ch)
+
+    def _bus_back(self) -> None:
+        down_s = ((self._last_ns or 0) - (self.bus_down_since_ns or 0)) / 1e9
+        self.bus_down_since_ns = None
+        log.warning("emulated motor: CAN interface works again after %.1f s down", down_s)
 
     def advance(self, now_ns: int) -> None:
         """Move the plant to ``now_ns`` and send the replies that are due."""
@@ -191,17 +224,25 @@ class HtMotorEmulator:
         try:
             self.bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False))
             self.counts["replies"] += 1
+        except can.CanOperationError as exc:
+            self._bus_failed(exc)  # logged once; the reply is lost, as on a bus that is down
         except can.CanError as exc:
             log.warning("emulated motor could not reply: %s", exc)
+        else:
+            if self.bus_down_since_ns is not None:
+                self._bus_back()
 
     # ---- on its own, in real time ----------------------------------------------
-    def serve(self, should_stop: Callable[[], bool], poll_s: float = 0.0005) -> None:
-        """Real-time loop (its own process or thread): frames are taken as received when read."""
+    def serve(self, should_stop: Callable[[], bool], poll_s: float = 0.0005, retry_s: float = 0.1) -> None:
+        """Real-time loop (its own process or thread): frames are taken as received when read.
+        While the interface is down it is tried again every ``retry_s``."""
         while not should_stop():
             wait = poll_s
             if self._replies:
                 wait = max(0.0, min(wait, (self._replies[0][0] - time.monotonic_ns()) / 1e9))
-            msg = self.bus.recv(timeout=wait)
+            if self.bus_down_since_ns is not None:
+                time.sleep(retry_s)  # a bus that fails at once would spin
+            msg = self._recv(wait)
             now = time.monotonic_ns()
             self.advance(now)
             if msg is not None:

@@ -11,7 +11,10 @@ from typing import Any, TextIO
 
 from firmware_py.config import ConfigError, load_config
 from firmware_py.profiles import PROFILE_NAMES
+from sim_hal.faults import FaultSpec, FaultSpecError
 from sim_hal.serve import DEFAULT_DIR, ServeOptions, SimServeError, SimServer
+from sim_hal.serve.faults import REFUSED, sim_kinds
+from tools.run_faults import _spec, catalogue_text
 
 HELP = "serve the simulated hardware (CAN, ptys, sysfs) to a firmware in another process"
 DESCRIPTION = f"""\
@@ -38,6 +41,7 @@ examples:
   caudal run --hal linux --config {DEFAULT_DIR}/config.toml --realtime    (in another terminal)
   caudal sim --profile mfc-fish --dir /tmp/fish
   caudal sim --write-config robot-sim.toml --duration 60 --json > sim.json
+  caudal sim --fault imu-unplug@10+2 --fault motor-silent@20+1.5    (seconds since the sim started)
 no vcan0 on this kernel?  .ci/vcan-vm.sh bash -c 'caudal sim & caudal run --hal linux ...'"""
 
 
@@ -59,8 +63,37 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="where the PWM/ADC tree goes (default DIR/sysfs; on a disk, /dev/shm behind a DIR/sysfs link)")
     p.add_argument("--tap", metavar="DIR", type=Path, default=None,
                    help="record every byte each serial device sends, timestamped, into DIR/<port>.bin (sim_hal/serve/tap.py reads it)")
+    p.add_argument("--fault", metavar="NAME@T", action="append", type=_spec, default=[],
+                   help="inject fault NAME at T seconds after the sim started, e.g. imu-unplug@10+2 "
+                        "(on at 10 s, off at 12 s); repeatable; see --list-faults")
+    p.add_argument("--list-faults", action=_ListSimFaults, help="list the faults caudal sim can inject, and exit")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (the summary) on stdout at exit; the banner goes to stderr")
+
+
+class _ListSimFaults(argparse.Action):
+    def __init__(self, option_strings: list[str], dest: str, **kwargs: Any) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: Any, option_string: str | None = None) -> None:
+        print(catalogue_text(sim_kinds(), "caudal sim"))
+        print(f"\nnot in caudal sim (they act inside the firmware's process; use caudal run --hal sim --fault): "
+              f"{', '.join(sorted(REFUSED))}")
+        parser.exit(0)
+
+
+def _schedule(server: SimServer, specs: list[FaultSpec], duration_s: float) -> str | None:
+    """Schedule the --fault specs; the message of the first that cannot be injected, else None."""
+    for spec in specs:
+        try:
+            server.add_fault(spec)
+        except FaultSpecError as exc:
+            return str(exc)
+        if duration_s and spec.start_s >= duration_s:
+            print(f"caudal sim: warning: fault {spec.text} starts at {spec.start_s:g} s, after the sim ends "
+                  f"(--duration {duration_s:g})", file=sys.stderr)
+    return None
 
 
 def _banner(info: dict[str, Any], out: TextIO) -> None:
@@ -86,6 +119,10 @@ def _format_summary(s: dict[str, Any]) -> str:
         lines.append(f"  {name}: " + ", ".join(f"{k} {v}" for k, v in c.items()))
     for name, c in s["serial_counters"].items():
         lines.append(f"  {name}: " + ", ".join(f"{k} {v}" for k, v in c.items()))
+    for f in s.get("fault_injection", {}).get("injected", []):
+        on = "not yet on" if f["applied_at_s"] is None else f"on at {f['applied_at_s']:.3f} s"
+        off = "" if f["cleared_at_s"] is None else f", cleared at {f['cleared_at_s']:.3f} s"
+        lines.append(f"  fault {f['spec']} on {f['target']}: {on}{off}")
     return "\n".join(lines)
 
 
@@ -105,6 +142,11 @@ def main(args: argparse.Namespace) -> int:
     except SimServeError as exc:
         print(f"caudal sim: {exc}", file=sys.stderr)
         return 1
+    refused = _schedule(server, args.fault, args.duration)
+    if refused is not None:
+        server.close()
+        print(f"caudal sim: {refused}", file=sys.stderr)
+        return 2
     stop: list[str] = []
 
     def handler(signum: int, frame: FrameType | None) -> None:

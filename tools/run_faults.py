@@ -24,10 +24,13 @@ def _spec(text: str) -> FaultSpec:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def catalogue_text() -> str:
-    lines = [f"faults for 'caudal run --fault {GRAMMAR}'", ""]
+def catalogue_text(names: list[str] | None = None, command: str = "caudal run") -> str:
+    """The catalogue (only ``names`` when given) for ``COMMAND --list-faults``."""
+    lines = [f"faults for '{command} --fault {GRAMMAR}'", ""]
     group = None
     for k in all_kinds():
+        if names is not None and k.name not in names:
+            continue
         if k.group != group:
             group = k.group
             lines.append(f"{group}:")

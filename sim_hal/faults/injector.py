@@ -15,7 +15,7 @@ from typing import Any
 
 from sim_hal.faults.catalog import kind as kind_named
 from sim_hal.faults.injections import seeded
-from sim_hal.faults.kinds import FaultEnv, FaultKind, Injection
+from sim_hal.faults.kinds import FaultEnv, FaultKind, Injection, Maker
 from sim_hal.faults.spec import FaultSpec, FaultSpecError, parse_spec
 
 log = logging.getLogger(__name__)
@@ -53,8 +53,11 @@ class FaultInjector:
         """Faults inside the firmware process (an overrunning task) need its scheduler."""
         self.firmware = firmware
 
-    def add(self, spec: str | FaultSpec) -> Scheduled:
-        """Schedule a fault; raises :class:`FaultSpecError` naming what is wrong with it."""
+    def add(self, spec: str | FaultSpec, make: Maker | None = None) -> Scheduled:
+        """Schedule a fault; raises :class:`FaultSpecError` naming what is wrong with it.
+
+        ``make`` replaces the kind's own injection (``caudal sim`` unplugs a pty, not a cable);
+        the parameters are still checked against the kind."""
         s = parse_spec(spec) if isinstance(spec, str) else spec
         k = kind_named(s.name)
         if self.world.profile not in k.profiles:
@@ -63,7 +66,7 @@ class FaultInjector:
         params = k.resolve(s)
         env = FaultEnv(self.world, self.firmware, seeded(self.world.plant.seed, len(self.scheduled), s.text))
         try:
-            injection = k.make(env, params)
+            injection = (make or k.make)(env, params)
         except FaultSpecError as exc:
             raise FaultSpecError(f"fault {s.text!r}: {exc}") from None
         except TypeError as exc:  # a port of the wrong kind (a real tty instead of a simulated cable)

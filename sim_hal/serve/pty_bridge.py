@@ -57,6 +57,7 @@ class PtyBridge:
         self.to_device = 0
         self.overruns = 0
         self.dropped = 0
+        self.replugs = 0
         self._start_at(int(cable.baudrate))
 
     def _start_at(self, baud: int) -> None:
@@ -108,6 +109,8 @@ class PtyBridge:
 
     def housekeeping(self) -> None:
         """A few times a second: follow the host's baud rate; drop what nobody reads."""
+        if self.pty.unplugged:
+            return
         self.sync_baud()
         if self._backlog() > self.max_backlog_bytes:
             termios.tcflush(self.pty.slave_fd, termios.TCIFLUSH)
@@ -120,6 +123,9 @@ class PtyBridge:
         n = self.cable.in_waiting
         if n:
             self._pending += self.cable.read(n)
+        if self.pty.unplugged:  # into a cable that leads nowhere
+            self.dropped += len(self._pending)
+            self._pending = b""
         if self._pending:
             k = self.pty.write(self._pending)
             self.to_host += k
@@ -130,9 +136,24 @@ class PtyBridge:
                 self.dropped += len(self._pending)
                 self._pending = b""
 
+    def unplug(self) -> None:
+        """Fault hook: the pty and its link go away (the firmware's reads fail), the device's bytes are lost."""
+        if not self.pty.unplugged:
+            self.pty.unplug()
+            self.dropped += len(self._pending)
+            self._pending = b""
+
+    def replug(self) -> None:
+        """Fault hook: a new pty at the same link, at the line's baud rate; the firmware must reopen it."""
+        if self.pty.unplugged:
+            self.pty.replug()
+            self._start_at(self._baud or int(self.cable.baudrate))
+            self.replugs += 1
+
     def counters(self) -> dict[str, int]:
         return {"to_host_bytes": self.to_host, "to_device_bytes": self.to_device,
-                "overruns": self.overruns, "dropped_bytes": self.dropped, "baud": self._baud or 0}
+                "overruns": self.overruns, "dropped_bytes": self.dropped, "baud": self._baud or 0,
+                "replugs": self.replugs}
 
     def close(self) -> None:
         self.pty.close()

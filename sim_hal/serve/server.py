@@ -39,6 +39,7 @@ from firmware_py.config import RobotConfig
 from firmware_py.stats import LogHistogram
 from hal.clock import RealtimeSetup, enable_realtime
 from sim_hal.serve.errors import SimServeError
+from sim_hal.serve.faults import add_fault
 from sim_hal.serve.firmware_config import firmware_table, write_config
 from sim_hal.serve.memfs import TreePlace
 from sim_hal.serve.pty_bridge import PtyBridge
@@ -182,13 +183,17 @@ class SimServer:
             self.tree.publish_adc()
         self.ticks += 1
 
+    def add_fault(self, spec: Any) -> Any:
+        """Schedule a ``--fault`` (a :class:`~sim_hal.faults.FaultSpec`), times in seconds since the sim started;
+        raises :class:`~sim_hal.faults.FaultSpecError` for one a separate process cannot inject."""
+        return add_fault(self, spec)
+
     def run(self, should_stop: Callable[[], bool], duration_s: float | None = None) -> None:
         """Serve until ``should_stop()`` (checked at least every tick) or ``duration_s``."""
         if self.opts.realtime:
             self.realtime_setup = enable_realtime(self.opts.priority)
         devices = self._event_devices()
-        ptys = {b.fileno(): b for b in self.bridges.values()}
-        fds = list(devices) + list(ptys)
+        ptys, fds = self._wait_set(devices)
         follow_up: dict[int, int] = {}  # fd -> when its device's reply is due (step it again then)
         now = time.monotonic_ns()
         self.started_ns = now
@@ -200,6 +205,8 @@ class SimServer:
                 self.late_us.add((now - deadline) / 1e3)
                 self._tick(now)
                 follow_up.clear()  # the tick stepped every device
+                if any(b.fileno() not in ptys for b in self.bridges.values()):  # a pty un- or replugged
+                    ptys, fds = self._wait_set(devices)
                 deadline += self.tick_ns
                 if deadline <= now:  # a stall: skip what was missed
                     missed = (now - deadline) // self.tick_ns + 1
@@ -222,6 +229,11 @@ class SimServer:
                     else:
                         ptys[fd].pump_in()
 
+    def _wait_set(self, devices: dict[int, Any]) -> tuple[dict[int, PtyBridge], list[int]]:
+        """The ptys to wait on (an unplugged one has none) and every descriptor to ``select``."""
+        ptys = {fd: b for b in self.bridges.values() if (fd := b.fileno()) >= 0}
+        return ptys, list(devices) + list(ptys)
+
     def summary(self) -> dict[str, Any]:
         devices: dict[str, Any] = {}
         for d in self.world.devices:
@@ -243,14 +255,17 @@ class SimServer:
             "device_counters": devices,
             "serial_counters": {n: b.counters() for n, b in self.bridges.items()},
             "sysfs_counters": self.tree.counters() if self.tree else {},
+            **({"fault_injection": self.world.faults.summary()} if self.world.faults.scheduled else {}),
         }
 
     def close(self) -> None:
         """Release the ptys (their symlinks go), the world and the tree; keep the config file."""
+        world = getattr(self, "world", None)
+        if world is not None:
+            world.faults.clear_all()  # an unplugged pty or a failed sysfs file is put back before they go
         for b in self.bridges.values():
             b.close()
         self.bridges.clear()
-        world = getattr(self, "world", None)
         if world is not None:
             world.ports.close()
             world.close()
@@ -264,7 +279,7 @@ class SimServer:
 def _reply_latency_ns(device: Any) -> int:
     """When a CAN device's reply to what it just read is due (its configured latency, else 0.5 ms)."""
     latency_us = getattr(getattr(device, "params", None), "latency_us", 500.0)
-    return round(float(latency_us) * 1000) + 20_000
+    return round(float(latency_us) * 1000) + int(getattr(device, "extra_delay_ns", 0)) + 20_000
 
 
 def _can_fix(opts: ServeOptions, exc: BaseException) -> str:

@@ -82,13 +82,31 @@ class PwmFile:
         self.rejected = 0
         self.changes = 0
         self._next_poll_ns: int | None = None
+        self.failing = False
         # kept open and read with pread: the firmware rewrites the files in place, as on sysfs
         self._fds = {attr: os.open(self.dir / attr, os.O_RDONLY) for attr in self._seen}
 
     def close(self) -> None:
+        self.fail(False)
         for fd in self._fds.values():
             os.close(fd)
         self._fds.clear()
+
+    def fail(self, on: bool) -> None:
+        """Fault hook: the firmware's writes to this channel fail (EISDIR: a directory stands where each
+        attribute file was, as a channel whose driver went away), until ``fail(False)``. The files, still
+        open here, keep the last values, which the world keeps applying."""
+        if on == self.failing:
+            return
+        for attr in self._seen:
+            path, aside = self.dir / attr, self.dir / f".{attr}.failed"
+            if on:
+                os.replace(path, aside)
+                path.mkdir()
+            else:
+                path.rmdir()
+                os.replace(aside, path)
+        self.failing = on
 
     def _read(self, attr: str) -> int | None:
         try:
@@ -143,9 +161,23 @@ class AdcFile:
         self.lsb_v = lsb_v
         self.raw: int | None = None
         self.read_errors = 0
+        self.failing = False
         self.publish()
 
+    def fail(self, on: bool) -> None:
+        """Fault hook: the file goes away (the firmware's reads fail) until ``fail(False)`` writes it again."""
+        if on == self.failing:
+            return
+        self.failing = on
+        if on:
+            self.path.unlink(missing_ok=True)
+        else:
+            self.raw = None
+            self.publish()
+
     def publish(self) -> None:
+        if self.failing:
+            return
         try:
             volts = self.source.read_volts()
         except HalError:
