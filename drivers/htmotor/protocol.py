@@ -36,6 +36,7 @@ FAULT_CODES: tuple[tuple[int, str], ...] = (
 RUN_STATES: tuple[tuple[int, str], ...] = (
     (0, "off"), (1, "open-loop"), (2, "speed"), (3, "position"), (4, "calibrating"), (5, "fault"),
 )
+RUN_STATE_NAMES: dict[int, str] = dict(RUN_STATES)  # run_state byte -> name, for the motor task, jog and doctor
 
 OK_FLAG: tuple[tuple[int, str], ...] = ((0, "refused"), (1, "ok"))
 

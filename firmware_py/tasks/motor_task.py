@@ -33,7 +33,7 @@ from typing import Any
 
 from drivers.htmotor.config import MotorConfig
 from drivers.htmotor.driver import HtMotor
-from drivers.htmotor.protocol import RUN_STATES
+from drivers.htmotor.protocol import RUN_STATE_NAMES
 from drivers.htmotor.state import MotorError
 from firmware_py.profiles.common import BuildContext, Parts, task
 from firmware_py.supervisor import Action
@@ -48,7 +48,6 @@ FAULTS: dict[str, tuple[str, Action]] = {
     "bus-error": ("motor-bus-error", "safe-stop"),
     "watchdog": ("motor-watchdog", "degrade"),
 }
-_STATE_NAMES = dict(RUN_STATES)
 #: what [motor] may change while running (see firmware_py.tasks.live)
 LIVE: dict[str, Kind] = {"min_angle_deg": "floor", "max_angle_deg": "ceiling", "max_speed_rpm": "ceiling",
                          "max_power": "ceiling", "watchdog_ms": "ceiling", "setpoint_timeout_ms": "ceiling",
@@ -167,7 +166,7 @@ class MotorTask:
         self.ctx.topics.publish("motor.feedback", MotorFeedback(
             angle_deg=st.angle_deg, speed_rpm=st.speed_rpm or 0.0, current_a=st.current_a,
             temperature_c=st.temperature_c, voltage_v=st.voltage_v, fault_code=st.fault_code,
-            run_state=_STATE_NAMES.get(st.run_state, "unknown") if st.run_state is not None else "unknown",
+            run_state=RUN_STATE_NAMES.get(st.run_state, "unknown") if st.run_state is not None else "unknown",
             target_deg=self.target_deg, age_ms=age_ms,
             status_age_ms=None if st.status_ns is None else (now_ns - st.status_ns) / 1e6,
         ), now_ns)

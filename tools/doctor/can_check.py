@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import can
 
 from drivers.htmotor.codec import HT_CODEC, CodecError
-from drivers.htmotor.protocol import RUN_STATES
+from drivers.htmotor.protocol import RUN_STATE_NAMES
 from hal.config import CanPortConfig
 from tools.doctor.report import Check
 
@@ -102,7 +102,7 @@ def _ping_motor(name: str, cfg: CanPortConfig, motor_id: int, timeout_s: float) 
             v = d.values
             ms = (time.monotonic() - t0) * 1e3
             status = "ok" if not v.get("fault_code") else "warn"
-            state = dict(RUN_STATES).get(int(v.get("run_state", -1)), v.get("run_state"))
+            state = RUN_STATE_NAMES.get(int(v.get("run_state", -1)), v.get("run_state"))
             return Check("can", name, status,
                          f"motor id {motor_id} answered in {ms:.1f} ms: {float(v.get('voltage_v', 0)):.1f} V, "
                          f"{float(v.get('temperature_c', 0)):.1f} degC, fault code {v.get('fault_code')}, state {state}",

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from drivers.htmotor.driver import HtMotor
-from drivers.htmotor.protocol import RUN_STATES
+from drivers.htmotor.protocol import RUN_STATE_NAMES
 from drivers.htmotor.state import MotorBusError, MotorError, MotorNotAnsweringError, MotorState, Reply
 from tools.jog import EXIT_FAILED, EXIT_REFUSED, EXIT_UNREACHABLE, JogError
 from tools.jog.canbus import BusSpec, sending_fix
@@ -26,9 +26,8 @@ from tools.jog.guardian import Guardian, GuardianError
 LOOP_S = 0.01
 POSITION_S = 0.02
 STATUS_S = 0.1
-SILENT_FAIL_S = 0.5
-BOUND_LOOKAHEAD_S = 0.05  # a speed jog this close (in time) to a bound becomes a position hold at the bound  # the driver's 'silent' fault this long -> give up
-_RUN_STATE = dict(RUN_STATES)
+SILENT_FAIL_S = 0.5  # the driver's 'silent' fault this long -> give up
+BOUND_LOOKAHEAD_S = 0.05  # a speed jog this close (in time) to a bound becomes a position hold at the bound
 _BLOCKING = ("motor-fault", "silent", "bus-error")
 
 
@@ -266,7 +265,7 @@ class MotorLink:
             "device": "motor", "motor_id": self.cfg.motor_id, "interface": self.spec.interface, "channel": self.spec.channel,
             "angle_deg": _r(s.angle_deg, 3), "speed_rpm": _r(s.speed_rpm, 2), "current_a": _r(s.current_a, 2),
             "temperature_c": _r(s.temperature_c, 1), "voltage_v": _r(s.voltage_v, 1), "fault_code": s.fault_code,
-            "fault": fault_text, "run_state": None if s.run_state is None else _RUN_STATE.get(s.run_state, str(s.run_state)),
+            "fault": fault_text, "run_state": None if s.run_state is None else RUN_STATE_NAMES.get(s.run_state, str(s.run_state)),
             "mode": m.mode, "target_deg": c.value if c is not None and c.kind == "position" else None,
             "speed_cmd_rpm": c.value if c is not None and c.kind == "speed" else None,
             "faults": self.faults(),
