@@ -178,7 +178,7 @@ def test_cli_summary_reports_the_injected_faults(tmp_path: Path, caudal: list[st
     import json
 
     r = subprocess.run([*caudal, "sim", "--can-interface", "virtual", "--dir", str(tmp_path / "s"), "--duration",
-                        "0.6", "--json", "--fault", "imu-garbage@0.1+0.2:32", "--fault", "motor-fault-code@0.2"],
+                        "0.8", "--json", "--fault", "imu-garbage@0.1+0.4:32", "--fault", "motor-fault-code@0.2"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     inj = {f["name"]: f for f in json.loads(r.stdout)["fault_injection"]["injected"]}

@@ -14,7 +14,7 @@ from firmware_py.profiles import PROFILE_NAMES
 from sim_hal.faults import FaultSpec, FaultSpecError
 from sim_hal.serve import DEFAULT_DIR, ServeOptions, SimServeError, SimServer
 from sim_hal.serve.faults import REFUSED, sim_kinds
-from tools.run_faults import _spec, catalogue_text
+from tools.run_faults import catalogue_text, fault_arg
 
 HELP = "serve the simulated hardware (CAN, ptys, sysfs) to a firmware in another process"
 DESCRIPTION = f"""\
@@ -63,7 +63,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="where the PWM/ADC tree goes (default DIR/sysfs; on a disk, /dev/shm behind a DIR/sysfs link)")
     p.add_argument("--tap", metavar="DIR", type=Path, default=None,
                    help="record every byte each serial device sends, timestamped, into DIR/<port>.bin (sim_hal/serve/tap.py reads it)")
-    p.add_argument("--fault", metavar="NAME@T", action="append", type=_spec, default=[],
+    p.add_argument("--fault", metavar="NAME@T", action="append", type=fault_arg, default=[],
                    help="inject fault NAME at T seconds after the sim started, e.g. imu-unplug@10+2 "
                         "(on at 10 s, off at 12 s); repeatable; see --list-faults")
     p.add_argument("--list-faults", action=_ListSimFaults, help="list the faults caudal sim can inject, and exit")

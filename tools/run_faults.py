@@ -17,7 +17,8 @@ log = logging.getLogger(__name__)
 KEY = "fault_injection"
 
 
-def _spec(text: str) -> FaultSpec:
+def fault_arg(text: str) -> FaultSpec:
+    """argparse type of `--fault`: the parsed spec, or the spec error as an argparse error."""
     try:
         return parse_spec(text)
     except FaultSpecError as exc:
@@ -60,7 +61,7 @@ class _ListFaults(argparse.Action):
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("fault injection (simulated HAL)")
-    g.add_argument("--fault", metavar="NAME@T", action="append", type=_spec, default=[],
+    g.add_argument("--fault", metavar="NAME@T", action="append", type=fault_arg, default=[],
                    help="inject fault NAME at T seconds of simulated time, e.g. imu-unplug@2+1 "
                         "(on at 2 s, off at 3 s); repeatable; see --list-faults")
     g.add_argument("--list-faults", action=_ListFaults, help="list the faults that can be injected, and exit")
