@@ -260,9 +260,10 @@ class Scheduler:
             self.wall_s += time.perf_counter() - w0
 
     # ---- reporting -----------------------------------------------------------
-    def run_totals(self) -> list[tuple[str, int, float]]:
-        """(name, runs, total run time in us) of each row, in table order: cheap enough to read every tick."""
-        return [(e.spec.name, e.stats.runs, e.stats.run_us.total) for e in self._entries]
+    def run_us_totals(self) -> list[float]:
+        """Each row's total run time so far in us, in table order (``tasks``): cheap enough to read every tick (a
+        row whose total moved ran in between)."""
+        return [e.stats.run_us.total for e in self._entries]
 
     def reports(self) -> list[TaskReport]:
         out = []

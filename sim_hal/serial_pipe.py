@@ -22,7 +22,9 @@ class MemorySerial(SerialBase):
     """One end of an in-memory cable; ``peer`` is the other end.
 
     Fault hooks (``sim_hal.faults``): ``tap(data) -> data`` is what the cable
-    does to the bytes this end sends (drop, corrupt, insert); :meth:`unplug`
+    does to the bytes this end sends (drop, corrupt, insert); ``monitor``, when
+    set (a recorder: ``tools.runlog.taps.CableTap``), gets every chunk this end
+    is delivered, as it arrives; :meth:`unplug`
     pulls the cable out and :meth:`replug` puts it back, after which this end
     works again only once it is reopened (``close()`` then ``open()``), as a
     tty whose USB adapter was pulled out and plugged in again.
@@ -35,6 +37,7 @@ class MemorySerial(SerialBase):
         self.peer: MemorySerial | None = None
         self.unplugged = False
         self.tap: Callable[[bytes], bytes] | None = None
+        self.monitor: bytearray | None = None
         self._stale = False  # unplugged since this handle was opened: dead until reopened
         self.reopens = 0
         self.bytes_written = 0
@@ -80,6 +83,8 @@ class MemorySerial(SerialBase):
     def deliver(self, data: bytes) -> None:
         self._rx.append(data)
         self._rx_len += len(data)
+        if self.monitor is not None:
+            self.monitor += data
 
     def read(self, size: int = 1) -> bytes:
         if not self.is_open:

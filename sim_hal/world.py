@@ -57,6 +57,9 @@ class SimWorld:
         self.can_channel = can_channel or f"caudal-sim-{next(_ids)}"
         self._channel_named = can_channel is not None  # named: shared by name (python-can) in real time
         self._can_wire: CanWire | None = None  # 'virtual' on the world's own channel (open_can)
+        # True while the devices step: a frame sent then is a device's (a recorder's tap on the wire tells the
+        # firmware's frames from the devices' by it)
+        self.stepping = False
         self.faults = FaultInjector(self)  # the fault schedule (sim_hal.faults), stepped first
         self._closers: list[Callable[[], None]] = []
         self.tank: Any = None  # the tail in the water (sim_hal.plant.tank.HydroTail), when the fluid model is on
@@ -74,11 +77,18 @@ class SimWorld:
         about 30 us a frame on a Pi-class CPU, a tenth of its budget for each frame sent. A channel
         the caller names in real time, or another interface: python-can's bus, which threads and
         other code opening that channel by name can share."""
+        wire = self.can_wire()
+        if wire is not None:
+            return wire.open()
+        return can.Bus(interface=self.can_interface, channel=self.can_channel)
+
+    def can_wire(self) -> CanWire | None:
+        """The world's :class:`~sim_hal.can_bus.CanWire` when its CAN is one (see :meth:`open_can`), else None."""
         if self.can_interface == "virtual" and (not self.clock.realtime or not self._channel_named):
             if self._can_wire is None:
                 self._can_wire = CanWire(self.can_channel, self.clock)
-            return self._can_wire.open()
-        return can.Bus(interface=self.can_interface, channel=self.can_channel)
+            return self._can_wire
+        return None
 
     def add_device(self, device: SimDevice) -> None:
         self.devices.append(device)
@@ -89,11 +99,15 @@ class SimWorld:
     # ---- running -------------------------------------------------------------
     def step(self, tick: int, now_ns: int) -> None:
         failed: list[tuple[SimDevice, Exception]] = []
-        for d in self.devices:
-            try:
-                d.step(now_ns)
-            except Exception as exc:  # noqa: BLE001 - a simulated device that crashes dies; the firmware runs on
-                failed.append((d, exc))
+        self.stepping = True
+        try:
+            for d in self.devices:
+                try:
+                    d.step(now_ns)
+                except Exception as exc:  # noqa: BLE001 - a simulated device that crashes dies; the firmware runs on
+                    failed.append((d, exc))
+        finally:  # a stop signal raised inside a device's step: what is sent after it is the firmware's
+            self.stepping = False
         for d, exc in failed:
             self._died(d, now_ns, exc)
 

@@ -105,15 +105,22 @@ def test_unplug_fails_reads_and_writes_and_replug_needs_a_reopen():
     assert host.read(5) == b"after"
 
 
-def test_cable_ends_look_through_a_recorders_y_cable():
+def test_cable_ends_of_a_recorded_cable_and_the_recording_holds_what_the_firmware_got():
+    from tools.runlog.taps import CableTap
+
     dev, host = memory_pair("imu")
-
-    class YEnd:  # what tools.runlog puts between the ends
-        def __init__(self, target):
-            self.target = target
-
-    host.peer = YEnd(dev)
+    tap = CableTap("imu", host)  # what caudal run --log puts on the cable
     assert cable_ends(host, "imu") == (host, dev)
+    dev.tap = lambda b: b[1:]  # a line fault where the device's bytes leave it: the first byte of each write lost
+    dev.write(b"\x55\x51ab")
+    assert host.read(16) == b"\x51ab" and tap.take_rx() == b"\x51ab"
+    host.write(b"cmd")
+    assert tap.take_tx() == b"cmd" and dev.read(16) == b"cmd"
+    with pytest.raises(ValueError, match="tapped already"):
+        CableTap("imu", host)
+    tap.close()
+    dev.write(b"xy")
+    assert tap.take_rx() == b"" and host.read(16) == b"y"
     with pytest.raises(TypeError, match="not an in-memory cable"):
         cable_ends(object(), "imu")
 

@@ -306,3 +306,28 @@ def test_a_writer_that_cannot_keep_up_drops_whole_records_never_the_tick(tmp_pat
     assert m["dropped_records"] == summary["dropped"] and "dropped" in m["not_replayable_because"]
     kept = sum(1 for _ in RunLog(tmp_path / "slow").records())
     assert kept + summary["dropped"] >= ticks  # what was not dropped was written, whole
+
+
+def test_a_logged_run_never_collects_garbage_inside_its_ticks(tmp_path):
+    """The records waiting for the writer outlive their tick, so with a log the interpreter's automatic collections
+    came inside the tick that crossed the threshold (dozens in two seconds of lockstep); the writer collects instead."""
+    import gc
+    import threading
+
+    s = open_session(load_config(None, profile="dolphin"), hal="sim", realtime=False, log_dir=tmp_path / "log")
+    tick_thread = threading.get_ident()
+    inside: list[int] = []
+
+    def cb(phase: str, info: dict) -> None:
+        if phase == "start" and threading.get_ident() == tick_thread:
+            inside.append(info["generation"])
+
+    gc.callbacks.append(cb)
+    try:
+        s.firmware.run(2.0)
+        s.recording.settle()
+    finally:
+        gc.callbacks.remove(cb)
+        s.close()
+    assert inside == []
+    assert RunLog(tmp_path / "log").manifest["ticks"] >= 2000

@@ -105,3 +105,55 @@ def test_a_consumer_that_fails_is_taken_out_and_the_others_go_on():
         assert "broken" in reports[0][1] and "No space left on device" in reports[0][1]
     finally:
         h.close()
+
+
+def test_the_ticks_own_write_reports_a_drop_when_given_a_report():
+    gate = threading.Event()
+    got: list[tuple[str, str, str]] = []
+    h = Handoff([Keep(gate)], capacity=3, pace=Pace(tick_ns=1_000_000, guard_ns=GUARD_NS), report=lambda *r: got.append(r))
+    try:
+        t0 = time.monotonic_ns()
+        for k in range(10):
+            h.write(Raw(t0 + k))
+        assert got and {r[0] for r in got} == {"log-overflow"}  # from write itself: no poll needed
+        assert sum(int(r[1].split()[0]) for r in got) == h.dropped  # every drop said, each once
+    finally:
+        gate.set()
+        h.close()
+
+
+def test_the_writer_collects_garbage_and_the_tick_never_does():
+    import gc
+    import weakref
+
+    assert gc.isenabled()
+    seen_threads: list[int] = []
+
+    def cb(phase: str, info: dict) -> None:
+        if phase == "start":
+            seen_threads.append(threading.get_ident())
+
+    class Cycle:
+        pass
+
+    a, b = Handoff([Keep()], capacity=5000), Handoff([Keep()], capacity=5000)
+    gc.callbacks.append(cb)
+    try:
+        assert not gc.isenabled()  # automatic collection is off while a writer runs
+        c = Cycle()
+        c.me = c  # cyclic garbage: only a collection frees it
+        gone = threading.Event()
+        weakref.finalize(c, gone.set)
+        del c
+        for k in range(3 * 50):  # GC_EVERY records: the writer collects
+            a.write(Raw(k))
+        assert a.settle(timeout_s=120)
+        assert gone.wait(60), "the writer did not collect the cycle"
+        assert seen_threads and threading.get_ident() not in seen_threads  # collections ran on the writer's thread
+        a.close()
+        assert not gc.isenabled()  # the other writer still runs
+    finally:
+        gc.callbacks.remove(cb)
+        a.close()
+        b.close()
+    assert gc.isenabled()  # restored when the last writer closed

@@ -130,14 +130,11 @@ class WrongBaud:
 def cable_ends(port: object, port_name: str) -> tuple[MemorySerial, MemorySerial]:
     """(firmware end, device end) of the in-memory cable behind ``port``.
 
-    A recorder's Y-cable between the ends (``caudal run --log``) is looked
-    through: faults act where the device's bytes leave it, so the recording
-    holds what the firmware received.
+    Faults act where the device's bytes leave it, so a recorder's tap
+    (``caudal run --log``: the ends' ``monitor``) holds what the firmware received.
     """
     peer = getattr(port, "peer", None)
-    while peer is not None and not isinstance(peer, MemorySerial):
-        peer = getattr(peer, "target", None)
-    if not isinstance(port, MemorySerial) or peer is None:
+    if not isinstance(port, MemorySerial) or not isinstance(peer, MemorySerial):
         raise TypeError(f"serial port '{port_name}' is {type(port).__name__}, not an in-memory cable; "
                         "line faults are injected on the lockstep simulator's cables (caudal run --hal sim)")
     return port, peer

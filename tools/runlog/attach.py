@@ -33,7 +33,7 @@ from tools.runlog.layout import (CONFIG, FORMAT, FORMAT_VERSION, MANIFEST, RunLo
                                  write_manifest)
 from tools.runlog.mcap_sink import McapSink
 from tools.runlog.recorder import Recorder
-from tools.runlog.taps import CableTap, CanSniffer, CanSource, serial_tap
+from tools.runlog.taps import CableTap, CanSniffer, CanSource, WireTap, serial_tap
 
 log = logging.getLogger(__name__)
 
@@ -70,10 +70,16 @@ def _can_sources(session: Any, notes: dict[str, dict[str, Any]]) -> list[CanSour
     if session.world is not None:
         world = session.world
         if names:
-            bus = world.open_can()
             label = names[0] if len(names) == 1 else "+".join(names)
-            how = f"sniffer on the simulated {world.can_interface} channel {world.can_channel}; direction from the tick phase"
-            out.append(CanSniffer(label, bus, "phase", how))
+            wire = world.can_wire()
+            if wire is not None:
+                how = (f"tap on the simulator's CAN wire {world.can_channel}; direction from who sent it (the devices "
+                       "send only while they step)")
+                out.append(WireTap(label, wire, lambda: bool(world.stepping), how))
+            else:
+                how = (f"sniffer on the simulated {world.can_interface} channel {world.can_channel}; direction from "
+                       "the tick phase")
+                out.append(CanSniffer(label, world.open_can(), "phase", how))
             for n in names:
                 notes[f"can.{n}"] = {"recorded": True, "how": how}
         return out
@@ -151,12 +157,13 @@ class RunRecording:
         tasks = [t.name for t in fw.scheduler.tasks]
         # in real time the writer works in the idle half of each tick period (tools/runlog/handoff.py)
         pace = pace_for(fw)
-        self.handoff = Handoff([], capacity=queue_ticks, pace=pace, wait_when_full=True)  # lockstep: no gaps
+        self.handoff = Handoff([], capacity=queue_ticks, pace=pace, wait_when_full=True,  # lockstep: no gaps
+                               report=self._report)
         self.sink: McapSink | None = None
         try:  # a full disk (or a directory that stops being writable) at start: a clear refusal
             self.can_epoch_s = int(time.time())
             self.rec = Recorder(fw, self.handoff, can_sources=can_sources, serial_taps=taps, pwm=pwm, adc=adc,
-                                timing=timing, can_epoch_s=self.can_epoch_s)
+                                timing=timing, can_epoch_s=self.can_epoch_s, on_error=self._hook_failed)
             self._w0 = time.perf_counter()
             self.manifest = self._manifest()
             config_text = dump_config(fw.config)
@@ -234,16 +241,11 @@ class RunRecording:
             return
         self.fw.supervisor.report(name, detail, action, source="runlog")  # type: ignore[arg-type]  # "log" is an Action
 
-    def _guard(self, fn: Callable[..., Any]) -> Callable[..., None]:
-        """A hook that can never take the firmware down: the first failure ends the recording, not the run."""
-        def hook(*a: Any) -> None:
-            if self.failed is not None:
-                return
-            try:
-                fn(*a)
-            except Exception as exc:  # noqa: BLE001 - a bug here must not stop a safe stop
-                self._stop(f"{type(exc).__name__}: {exc}")
-        return hook
+    def _hook_failed(self, exc: Exception) -> None:
+        """The recorder's per-tick calls failed: the first failure ends the recording, not the run (a bug there must
+        not stop a safe stop)."""
+        if self.failed is None:
+            self._stop(f"{type(exc).__name__}: {exc}")
 
     def settle(self) -> None:
         """Once the firmware has stopped: let the writer take what is queued, and report what it found (a full disk)
@@ -253,22 +255,24 @@ class RunRecording:
                         " closing waits for it once more", self.handoff.queued, SETTLE_S)
         self.handoff.poll(self._report)
 
-    def _post(self, k: int, now_ns: int) -> None:
-        self.rec.post(k, now_ns)
-        self.handoff.poll(self._report)
-
     def _hook(self) -> None:
+        """The recorder's calls in the tick (each catches its own failure: on_error). The hand-off reports a dropped
+        record or a failed writer from the tick's own write."""
         sch = self.fw.scheduler
         world = self.session.world
-        if world is not None:
-            world.devices.insert(0, _GapDrain(self._guard(self.rec.gap)))
-            sch.add_before_tick(self._guard(self.rec.pre))
-        else:
-            def pre(k: int, now_ns: int) -> None:
-                self.rec.gap(now_ns)
-                self.rec.pre(k, now_ns)
-            sch.add_before_tick(self._guard(pre))
-        sch.add_after_tick(self._guard(self._post))
+        rec = self.rec
+        if rec.can_sources and any(src.phased for src in rec.can_sources):  # drained before the devices step too
+            if world is not None:
+                world.devices.insert(0, _GapDrain(rec.gap))
+            else:
+                def pre(k: int, now_ns: int) -> None:
+                    rec.gap(now_ns)
+                    rec.pre(k, now_ns)
+                sch.add_before_tick(pre)
+                sch.add_after_tick(rec.post)
+                return
+        sch.add_before_tick(rec.pre)
+        sch.add_after_tick(rec.post)
 
     def _unreplayable_faults(self) -> list[str]:
         """Injected faults that act where no port can record them (inside the CAN controller, the scheduler)."""
@@ -363,7 +367,10 @@ class RunRecording:
         self._finished = True
         try:
             if self.failed is None:
-                self._guard(self.rec.finish)()
+                try:
+                    self.rec.finish()
+                except Exception as exc:  # noqa: BLE001 - the recording's failure, not the firmware's close
+                    self._hook_failed(exc)
         finally:
             self.manifest.update(self._outcome())
             if self.sink is not None:

@@ -8,22 +8,37 @@ write outside the tick. When the queue is full (the writer cannot keep up: a slo
 disk, a CPU too busy) the record is dropped whole and counted, never waited for (in
 lockstep the run log's tick waits, up to a second, for a writer that is still making room,
 so a busy machine leaves no gap in a lockstep log); the
-firmware's own thread reports it as the fault ``log-overflow`` (:meth:`Handoff.poll`,
-called once per tick, so the supervisor is only ever touched from the tick). A
+firmware's own thread reports it as the fault ``log-overflow`` (the tick's own
+:meth:`Handoff.write` reports, through ``report``, what happened since the last tick, so the
+supervisor is only ever touched from the tick). A
 consumer that fails (a full disk, a permission) is taken out, and its failure
 reported the same way; the firmware keeps running.
 
 In real time the writer must not hold the interpreter's lock when a tick is due (Python
 threads share one; a thread that wants it back waits up to the switch interval, 5 ms, which
 skipped 15 % of the ticks when the writer worked in bursts). So it is paced (:class:`Pace`):
-woken by each tick's hand-off, it writes one message at a time, yielding the lock between
-messages, and starts one only when it expects to finish it (its recent times) before the
-next tick's deadline less a guard: it works
-in the idle part of each period and leaves the lock free when the next tick comes. In
-lockstep (no deadlines) it works as fast as it can.
+it writes one message at a time, yielding the lock between messages, and starts one only
+when it expects to finish it (its recent times) before the next tick's deadline less a
+guard: it works in the idle part of each period and leaves the lock free when the next tick
+comes. The tick does not wake it for every record: a wake-up is a thread switch, and one
+per tick while the tick still holds the lock cost the tick more than the hand-off itself
+(real time here: +35 us a tick, and the writer spent 235 us of CPU a tick waking and
+yielding, 70 without). The tick rings only once :data:`BATCH` records wait; a writer whose
+work was cut short by a deadline sleeps until just after the next tick has ended (the
+ticks' recent lengths) and goes on. In lockstep (no deadlines) it works as fast as it can.
+
+The garbage collector: a firmware alone allocates nothing that outlives its tick (a run
+without a log does no collection at all), but the records waiting in the queue do, so
+with a log the interpreter's automatic collections came, and they came inside the tick that
+crossed the allocation threshold (lockstep here: 59 youngest-generation collections of ~90 us
+and 5 of the next of ~830 us in 3,000 ticks: a 1 kHz tick skipped each time). While a writer
+runs, automatic collection is off (process-wide, see :class:`_GcOff`) and the writer collects
+the youngest generations itself every :data:`GC_EVERY` records, as a step of its own (paced
+in real time like a message): the tick never pays for a collection.
 """
 from __future__ import annotations
 
+import gc
 import logging
 import sys
 import threading
@@ -68,6 +83,34 @@ class Pace:
 
 
 GUARD_NS = 100_000  # a record is started only if it should end this long before the next deadline
+BATCH = 8  # real time: the tick rings a waiting writer once this many records are queued
+GC_EVERY = 50  # records: the writer collects the youngest generation this often (a record is ~15 tracked objects)
+GC_OLDER_EVERY = 10  # ... and the middle generation at every this many of those
+
+
+class _GcOff:
+    """Automatic garbage collection off while any writer runs (process-wide, so counted across writers: a run log and a
+    live view each have one); restored as it was when the last one closes."""
+
+    _lock = threading.Lock()
+    _owners = 0
+    _was_enabled = False
+
+    @classmethod
+    def take(cls) -> None:
+        with cls._lock:
+            if cls._owners == 0:
+                cls._was_enabled = gc.isenabled()
+                gc.disable()
+            cls._owners += 1
+
+    @classmethod
+    def give_back(cls) -> None:
+        with cls._lock:
+            cls._owners -= 1
+            if cls._owners == 0 and cls._was_enabled:
+                gc.enable()
+AFTER_TICK_NS = 30_000  # real time: a cut-short writer wakes this long after the next tick should have ended
 
 
 def pace_for(fw: Any) -> Pace | None:
@@ -83,8 +126,9 @@ class Handoff:
 
     def __init__(self, consumers: list[Consumer], capacity: int = 2000,
                  on_failure: Callable[[str, str], None] | None = None, pace: Pace | None = None,
-                 wait_when_full: bool = False) -> None:
+                 wait_when_full: bool = False, report: Callable[[str, str, str], None] | None = None) -> None:
         self.consumers = list(consumers)
+        self.report = report  # write() reports drops and failures through it: report(name, detail, action)
         self.capacity = capacity
         self.pace = pace
         # lockstep's run log: the scheduler owns the clock, so a full queue holds the tick (up to FULL_WAIT_S) until the
@@ -102,6 +146,8 @@ class Handoff:
         self._bell.acquire()
         self._waiting = False
         self._last_t = 0  # the nominal time of the last tick handed over
+        self._last_end_ns = 0  # when it was handed over (monotonic ns)
+        self._tick_len_ns = 0  # how long ticks have lately taken from their deadline to their hand-off
         self._stop = False
         self._ticks_over = False  # settle(): the firmware ticks no more, so no deadline is left to pace for
         self.dropped = 0
@@ -115,6 +161,8 @@ class Handoff:
             # a tick that finds the writer holding the lock gets it within 0.5 ms, not 5 (process-wide; restored at close)
             self._old_switch = sys.getswitchinterval()
             sys.setswitchinterval(SWITCH_INTERVAL_S)
+        _GcOff.take()
+        self._gc_taken = True
         self._thread = threading.Thread(target=self._loop, name="runlog-writer", daemon=True)
         self._thread.start()
 
@@ -130,14 +178,19 @@ class Handoff:
                 self._room.clear()
                 self._ring()
                 self._room.wait(WRITER_PERIOD_S)
-        if len(self._q) >= self.capacity:
+        q = self._q
+        if len(q) >= self.capacity:
             self.dropped += 1
-            return
-        self._q.append(raw)
-        if self.pace is not None:
-            self._last_t = raw.t_ns
-            if self._waiting:
-                self._ring()
+        else:
+            q.append(raw)
+            if self.pace is not None:
+                self._last_t = raw.t_ns
+                self._last_end_ns = time.monotonic_ns()
+                if self._waiting and len(q) >= BATCH:
+                    self._ring()
+        if self.report is not None and (self.dropped != self._reported_dropped
+                                        or self._reported_failures != len(self.failures)):
+            self.poll(self.report)
 
     def poll(self, report: Callable[[str, str, str], None]) -> None:
         """From the tick: report what happened since the last poll (``report(name, detail, action)``)."""
@@ -167,7 +220,11 @@ class Handoff:
     def _loop(self) -> None:
         while True:
             stop = self._stop
-            self._drain(None if stop or self._ticks_over else self.pace)
+            pace = None if stop or self._ticks_over else self.pace
+            if not self._drain(pace):
+                if pace is not None:
+                    self._sleep_past_next_tick(pace)
+                continue
             if stop:
                 return
             self._idle()
@@ -186,13 +243,28 @@ class Handoff:
             except Exception as exc:  # noqa: BLE001 - a full disk, a value it cannot take: that consumer stops, the run goes on
                 self._fail(c.name, f"{type(exc).__name__}: {exc}", c)
         self.written += 1
+        if self.written % GC_EVERY == 0:
+            yield  # the collection is a step of its own: paced in real time like a message
+            gc.collect(1 if self.written % (GC_EVERY * GC_OLDER_EVERY) == 0 else 0)
 
-    def _drain(self, pace: Pace | None) -> None:
+    def _sleep_past_next_tick(self, pace: Pace) -> None:
+        """Cut short by a deadline: sleep (the lock free) until the next tick should have handed its record over."""
+        last_t, end = self._last_t, self._last_end_ns
+        if end > last_t:  # the ticks' recent lengths, deadline to hand-off (a moving average, one in eight)
+            self._tick_len_ns = min((7 * self._tick_len_ns + end - last_t) // 8, pace.tick_ns)
+        wake = last_t + pace.tick_ns + self._tick_len_ns + AFTER_TICK_NS
+        now = time.monotonic_ns()
+        if wake <= now:  # that tick is late or already over: wake after the one after it
+            wake = now + pace.tick_ns // 2
+        time.sleep((wake - now) / 1e9)
+
+    def _drain(self, pace: Pace | None) -> bool:
+        """Write what is queued; whether all of it was (False: paced, and the next tick's deadline was near)."""
         q = self._q
         while True:
             if self._pending is None:
                 if not q:
-                    return
+                    return True
                 self._pending = self._steps(q.popleft())
                 self._room.set()
             t0 = 0
@@ -201,7 +273,7 @@ class Handoff:
                 t0 = time.monotonic_ns()
                 if t0 + self._est_ns > self._last_t + pace.tick_ns - pace.guard_ns:
                     self._est_ns = self._est_ns * 7 // 8  # one slow step (the first, making channels) must not stop it
-                    return  # the next tick is near: leave the lock to it, go on after its hand-off
+                    return False  # the next tick is near: leave the lock to it, go on after its hand-off
             try:
                 next(self._pending)
             except StopIteration:
@@ -242,6 +314,7 @@ class Handoff:
     def close(self, timeout_s: float = 30.0) -> None:
         """Write what is queued, stop the thread, close the consumers."""
         if not self._thread.is_alive():
+            self._give_back_gc()
             return
         self._stop = True
         self._ring()
@@ -253,9 +326,16 @@ class Handoff:
         for c in self.consumers:
             _close_quietly(c)
         self.consumers = []
+        self._give_back_gc()
         if self._old_switch is not None:
             sys.setswitchinterval(self._old_switch)
             self._old_switch = None
+
+
+    def _give_back_gc(self) -> None:
+        if self._gc_taken:
+            self._gc_taken = False
+            _GcOff.give_back()
 
 
 def _close_quietly(c: Any) -> None:

@@ -147,22 +147,20 @@ class LiveView:
         self.fw = fw
         self.sink = FoxgloveSink(address, f"caudal {fw.profile}", rate_hz, life=fw.lifecycle.state.value)
         pace = pace_for(fw)
-        self.handoff = Handoff([self.sink], capacity=queue_ticks, pace=pace)
-        self.rec = Recorder(fw, self.handoff, can_sources=[], serial_taps=[], pwm={}, adc={}, timing=False)
-        fw.scheduler.add_before_tick(self._pre)
-        fw.scheduler.add_after_tick(self._post)
+        self.handoff = Handoff([self.sink], capacity=queue_ticks, pace=pace, report=self._report)
+        self.rec = Recorder(fw, self.handoff, can_sources=[], serial_taps=[], pwm={}, adc={}, timing=False,
+                            on_error=self._failed)
+        fw.scheduler.add_before_tick(self.rec.pre)
+        fw.scheduler.add_after_tick(self.rec.post)
         log.info("live view: %s (Foxglove: open connection, Foxglove WebSocket, this URL)", self.address.url)
 
     @property
     def address(self) -> Address:
         return self.sink.address
 
-    def _pre(self, k: int, now_ns: int) -> None:
-        self.rec.pre(k, now_ns)
-
-    def _post(self, k: int, now_ns: int) -> None:
-        self.rec.post(k, now_ns)
-        self.handoff.poll(self._report)
+    def _failed(self, exc: Exception) -> None:
+        """The live view's recorder failed in the tick: the view ends, the run goes on."""
+        self._report("run-log-failed", f"{type(exc).__name__}: {exc}", "log")
 
     def _report(self, name: str, detail: str, action: str) -> None:
         if name == "run-log-failed":

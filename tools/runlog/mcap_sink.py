@@ -177,7 +177,7 @@ class McapSink:
             cid = self._channel("timing", "timing", "/caudal/timing", "caudal.TickTiming", sch.TIMING)
             tick_us, totals = raw.timing
             prev = self._totals if self._totals is not None else totals
-            tasks = {n: round(tot1 - tot0, 2) for (n, runs0, tot0), (_, runs1, tot1) in zip(prev, totals) if runs1 != runs0}
+            tasks = {n: round(tot1 - tot0, 2) for n, tot0, tot1 in zip(self.tasks, prev, totals) if tot1 != tot0}
             self._totals = totals
             add(cid, t, dumps_bytes({"tick_us": round(tick_us, 2), "tasks_us": tasks}), t)
         cid = self._channel("tick", "tick", "/caudal/tick", "caudal.Tick", sch.TICK)

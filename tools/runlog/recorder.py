@@ -1,10 +1,11 @@
 """The recorder: what a running firmware did, tick by tick.
 
-A :class:`Recorder` is driven by three calls per tick — ``gap`` (frames the
-firmware sent between ticks, e.g. when a safe stop began), ``pre`` (after the
+A :class:`Recorder` is driven by two calls per tick — ``pre`` (after the
 simulated devices stepped, before the tasks: the inputs of the tick) and
-``post`` (after the tasks: their outputs) — and hands each finished tick to a
-sink as a :class:`RawTick`: references to what the tick published (topic values
+``post`` (after the tasks: their outputs, and the CAN frames of the whole tick) —
+plus ``gap`` before the devices step when a CAN source tells the direction by
+when it is drained (python-can's virtual bus: see :mod:`tools.runlog.taps`), and
+hands each finished tick to a sink as a :class:`RawTick`: references to what the tick published (topic values
 are frozen, so a reference is the value), no encoding. The run's sink
 (:class:`tools.runlog.handoff.Handoff`) queues it for a writer thread, which
 encodes it (:func:`encode_tick`) and writes the MCAP file; the replay's sink
@@ -17,6 +18,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
+from collections.abc import Callable
 from typing import Any, Protocol
 
 import can
@@ -27,11 +29,11 @@ from hal.pwm import PwmOutput
 from firmware_py.firmware import Firmware
 from firmware_py.topics import Sample
 from tools.runlog.encode import canonical, encode_value
-from tools.runlog.taps import CableTap, CanSource, copy_message, pwm_state
+from tools.runlog.taps import CableTap, CanSource, Seen, copy_message, pwm_state
 
 log = logging.getLogger(__name__)
 
-Drained = tuple[can.Message, bool, float, str]  # a frame as the sniffer gave it, its direction, time (s) and port
+Drained = tuple[str, list[Seen]]  # a port's frames as its source gave them (frame, is_rx), oldest first
 
 
 @dataclass(slots=True)
@@ -45,19 +47,21 @@ class RawTick:
     faults: list[Any] = field(default_factory=list)  # the supervisor's new (frozen) faults
     cleared: list[tuple[str, float]] = field(default_factory=list)
     pwm: dict[str, list[int | bool]] = field(default_factory=dict)
-    # the frames as drained: (the bus's frame, is_rx, time s, port); the writer makes the log's copies (log_frames)
+    # the frames as drained, per port: (the bus's frame, is_rx); the writer makes the log's copies (log_frames)
     frames: list[Drained] = field(default_factory=list)
     rx: dict[str, bytes] = field(default_factory=dict)
     tx: dict[str, bytes] = field(default_factory=dict)
-    timing: tuple[float, list[tuple[str, int, float]]] | None = None  # (tick us, the scheduler's run totals)
+    timing: tuple[float, list[float]] | None = None  # (tick us, the scheduler's run time totals, us, in table order)
     phase: str | None = None
+    n_frames: int = 0  # how many frames ``frames`` holds in all
+    can_epoch_s: int = 0  # added to the tick's time in the log's frame stamps (can-utils want epoch times)
 
 
 def log_frames(raw: RawTick) -> list[can.Message]:
-    """A raw tick's CAN frames as the log has them: copies, stamped with the drain's time and named by port.
-    Made by the writer, not the tick: nothing changes a frame once it was sent (the sniffer sets only the
-    direction, which is taken at the drain)."""
-    return [copy_message(m, is_rx, t, port) for m, is_rx, t, port in raw.frames]
+    """A raw tick's CAN frames as the log has them: copies, stamped with the tick's time and named by port.
+    Made by the writer, not the tick: nothing changes a frame once it was sent (the direction is kept beside it)."""
+    t = raw.can_epoch_s + raw.t_ns / 1e9
+    return [copy_message(m, is_rx, t, port) for port, seen in raw.frames for m, is_rx in seen]
 
 
 @dataclass(slots=True)
@@ -69,7 +73,7 @@ class TickRecord:
     frames: list[can.Message] = field(default_factory=list)
     rx: dict[str, bytes] = field(default_factory=dict)
     tx: dict[str, bytes] = field(default_factory=dict)
-    timing: tuple[float, list[tuple[str, int, float]]] | None = None
+    timing: tuple[float, list[float]] | None = None
     pub_types: list[type] = field(default_factory=list)  # each published value's type (its channel's schema)
 
     @property
@@ -97,8 +101,8 @@ def tick_rest(raw: RawTick) -> dict[str, Any]:
         data["rx"] = rx
     if tx:
         data["tx"] = tx
-    if raw.frames:
-        data["can"] = len(raw.frames)
+    if raw.n_frames:
+        data["can"] = raw.n_frames
     return data
 
 
@@ -133,11 +137,15 @@ class Sink(Protocol):
 class Recorder:
     def __init__(self, fw: Firmware, sink: Sink, *, can_sources: list[CanSource],
                  serial_taps: list[CableTap], pwm: dict[str, PwmOutput], adc: dict[str, AnalogInput],
-                 timing: bool = True, can_epoch_s: int = 0) -> None:
+                 timing: bool = True, can_epoch_s: int = 0,
+                 on_error: Callable[[Exception], None] | None = None) -> None:
         self.fw = fw
+        # a failure inside the recorder's per-tick calls goes here (the recording ends, the run goes on); None: raised
+        self.on_error = on_error
         self.can_epoch_s = can_epoch_s  # added to the run's clock in can.log (can-utils want epoch times)
         self.sink = sink
         self.can_sources = can_sources
+        self._phased = [src for src in can_sources if src.phased]  # drained at each phase of the tick, not only after it
         self.serial_taps = serial_taps
         self.pwm = dict(sorted(pwm.items()))
         self.adc = dict(sorted(adc.items()))
@@ -145,10 +153,11 @@ class Recorder:
         self._journal = fw.topics.journal()  # every publication from now on, in order
         self._pwm_last: dict[str, list[int | bool]] = {n: pwm_state(p) for n, p in self.pwm.items()}
         self._adc_last: dict[str, Any] = {}
-        self._life: str | None = None  # the first tick says the state the recording began in
+        self._life: Any = None  # the lifecycle state last recorded (the first tick says the one it began in)
         self._n_faults = len(fw.supervisor.faults)
         self._n_cleared = len(fw.supervisor.cleared)
         self._frames: list[Drained] = []
+        self._n_frames = 0
         self._rx: dict[str, bytes] = {}
         self._in: dict[str, Any] = {}
         self._hw: dict[str, Any] = {}
@@ -163,6 +172,9 @@ class Recorder:
                            *(f"serial.{t.port}.unplugged" for t in serial_taps),
                            *(f"pwm.{n}.fail_writes" for n, p in self.pwm.items() if hasattr(p, "fail_writes")))
         self._cond_last: tuple[Any, ...] = tuple(default_condition(k) for k in self._cond_keys)
+        # the flags among them, in _cond_keys' order: each serial host's 'unplugged', each PWM's 'fail_writes'
+        self._flag_objs: list[Any] = [*self._hosts, *self._fail_ports]
+        self._flag_attrs = ["unplugged"] * len(self._hosts) + ["fail_writes"] * len(self._fail_ports)
         self._pwm_ports = list(self.pwm.items())
         self._pwm_raw = {n: (p.pulse_ns, p.period_ns, p.enabled) for n, p in self._pwm_ports}
         self._timing = timing
@@ -176,117 +188,140 @@ class Recorder:
         self.initial_pwm = {n: list(v) for n, v in self._pwm_last.items()}
 
     # ---- per tick ------------------------------------------------------------------
-    def _drain(self, phase: str, now_ns: int) -> None:
-        for src in self.can_sources:
+    def _drain(self, sources: list[CanSource], phase: str) -> None:
+        for src in sources:
             got = src.drain(phase)
             if got:
-                t = self.can_epoch_s + now_ns / 1e9
-                for m in got:
-                    self._frames.append((m, m.is_rx, t, src.port))
+                self._frames.append((src.port, got))
+                self._n_frames += len(got)
+
+    def _failed(self, exc: Exception) -> None:
+        if self.on_error is None:
+            raise exc
+        self.on_error(exc)
 
     def gap(self, now_ns: int) -> None:
-        """Frames the firmware sent since the last tick's tasks (before the devices step)."""
-        if not self.closed and self.can_sources:
-            self._drain("gap", now_ns)
+        """Frames a phased CAN source saw since the last tick's tasks (called before the devices step)."""
+        if not self.closed and self._phased:
+            try:
+                self._drain(self._phased, "gap")
+            except Exception as exc:  # noqa: BLE001 - the recording's failure, not the run's (on_error)
+                self._failed(exc)
 
     def pre(self, tick: int, now_ns: int) -> None:
-        """The tick's inputs: what the devices sent while they stepped, the ADC readings."""
+        """The tick's inputs: what the devices sent while they stepped, the ADC readings, the conditions."""
         if self.closed:
             return
-        if self._timing:
-            self._w_pre = time.perf_counter()
-        self._drain("pre", now_ns)
-        self._rx = {tap.port: tap.take_rx() for tap in self.serial_taps} if self.serial_taps else {}
-        ins: dict[str, Any] = {}
-        life = self.fw.lifecycle.state.value
-        if life != self._life:
-            ins["life"] = life
-            self._life = life
-            if life == "stopping" and self.stop_tick is None:
-                self.stop_tick = tick
-        adc = {}
-        for name, port in self.adc.items():
-            try:
-                v: Any = port.read_volts()
-            except HalError as exc:
-                v = {"error": str(exc)}
-            if self._adc_last.get(name) != v:
-                adc[name] = v
-                self._adc_last[name] = v
-        if adc:
-            ins["adc"] = adc
-        cond = self._conditions(now_ns)
-        if cond != self._cond_last:
-            hw = {k: v for k, v, old in zip(self._cond_keys, cond, self._cond_last) if v != old}
-            ins["hw"] = hw
-            self._hw.update(hw)
-            self._cond_last = cond
-        self._in = ins
+        try:
+            if self._timing:
+                self._w_pre = time.perf_counter()
+            if self._phased:
+                self._drain(self._phased, "pre")
+            # the bytes the devices delivered while they stepped (devices deliver only then)
+            self._rx = {tap.port: tap.take_rx() for tap in self.serial_taps if tap.rx_pending}
+            ins: dict[str, Any] = {}
+            state = self.fw.lifecycle.state
+            if state is not self._life:
+                self._life = state
+                ins["life"] = state.value
+                if state.value == "stopping" and self.stop_tick is None:
+                    self.stop_tick = tick
+            if self.adc:
+                adc = {}
+                for name, port in self.adc.items():
+                    try:
+                        v: Any = port.read_volts()
+                    except HalError as exc:
+                        v = {"error": str(exc)}
+                    if self._adc_last.get(name) != v:
+                        adc[name] = v
+                        self._adc_last[name] = v
+                if adc:
+                    ins["adc"] = adc
+            cond = self._conditions(now_ns)
+            if cond != self._cond_last:
+                hw = {k: v for k, v, old in zip(self._cond_keys, cond, self._cond_last) if v != old}
+                ins["hw"] = hw
+                self._hw.update(hw)
+                self._cond_last = cond
+            self._in = ins
+        except Exception as exc:  # noqa: BLE001 - the recording's failure, not the run's (on_error)
+            self._failed(exc)
 
     def _conditions(self, now_ns: int) -> tuple[Any, ...]:
         """Hardware conditions a fault can change and the firmware reacts to (replay sets them again)."""
-        unplugged = [bool(h.unplugged) for h in self._hosts]
-        fail = [bool(p.fail_writes) for p in self._fail_ports]  # the simulated PWM's fault hook
+        flags = map(getattr, self._flag_objs, self._flag_attrs)  # read in C: one pass over (object, attribute) pairs
         if self._sim_clock:
-            return (self._clock.now_ns() - now_ns, *unplugged, *fail)
-        return (*unplugged, *fail)
+            return (self._clock.now_ns() - now_ns, *flags)
+        return tuple(flags)
 
     def post(self, tick: int, now_ns: int) -> RawTick | None:
         """The tick's outputs, by reference; hands the record to the sink (no encoding here)."""
         if self.closed:
             return None
-        if self.can_sources:
-            self._drain("post", now_ns)
-        j = self._journal
-        pub: list[tuple[str, Sample]] = []
-        if j:
-            pub = j[:]  # the samples themselves (immutable): unpacked by the writer
-            j.clear()
-        sup = self.fw.supervisor
-        faults: list[Any] = []
-        cleared: list[tuple[str, float]] = []
-        if len(sup.faults) != self._n_faults:
-            faults = sup.faults[self._n_faults:]
-            self._n_faults = len(sup.faults)
-        if len(sup.cleared) != self._n_cleared:
-            cleared = sup.cleared[self._n_cleared:]
-            self._n_cleared = len(sup.cleared)
-        pwm: dict[str, list[int | bool]] = {}
-        raw_last = self._pwm_raw
-        for name, port in self._pwm_ports:
-            st_raw = (port.pulse_ns, port.period_ns, port.enabled)  # compared as read, converted only on a change
-            if st_raw != raw_last[name]:
-                raw_last[name] = st_raw
-                st = pwm_state(port)
-                if st != self._pwm_last[name]:
-                    pwm[name] = st
-                    self._pwm_last[name] = st
-        tx = {tap.port: tap.take_tx() for tap in self.serial_taps} if self.serial_taps else {}
-        frames, self._frames = self._frames, []
-        timing = None
-        if self._timing:  # the tick's wall time and the scheduler's run totals: the writer takes the differences
-            timing = ((time.perf_counter() - self._w_pre) * 1e6, self.fw.scheduler.run_totals())
-        raw = RawTick(tick, now_ns, self._in, pub, faults, cleared, pwm, frames, self._rx, tx, timing, None)
-        self._in = {}
-        self.ticks += 1
-        self.frames_total += len(frames)
-        self.last_tick = tick
-        self.sink.write(raw)
-        return raw
+        try:
+            if self.can_sources:
+                self._drain(self.can_sources, "post")
+            j = self._journal
+            pub: list[tuple[str, Sample]] = []
+            if j:
+                pub = j[:]  # the samples themselves (immutable): unpacked by the writer
+                j.clear()
+            sup = self.fw.supervisor
+            faults: list[Any] = []
+            cleared: list[tuple[str, float]] = []
+            if len(sup.faults) != self._n_faults:
+                faults = sup.faults[self._n_faults:]
+                self._n_faults = len(sup.faults)
+            if len(sup.cleared) != self._n_cleared:
+                cleared = sup.cleared[self._n_cleared:]
+                self._n_cleared = len(sup.cleared)
+            pwm: dict[str, list[int | bool]] = {}
+            raw_last = self._pwm_raw
+            for name, port in self._pwm_ports:
+                st_raw = (port.pulse_ns, port.period_ns, port.enabled)  # compared as read, converted only on a change
+                if st_raw != raw_last[name]:
+                    raw_last[name] = st_raw
+                    st = pwm_state(port)
+                    if st != self._pwm_last[name]:
+                        pwm[name] = st
+                        self._pwm_last[name] = st
+            tx = {tap.port: tap.take_tx() for tap in self.serial_taps if tap.tx_pending}
+            frames = self._frames
+            n_frames = self._n_frames
+            if n_frames:
+                self._frames = []
+                self._n_frames = 0
+            else:
+                frames = []
+            timing = None
+            if self._timing:  # the tick's wall time and the scheduler's run totals: the writer takes the differences
+                timing = ((time.perf_counter() - self._w_pre) * 1e6, self.fw.scheduler.run_us_totals())
+            raw = RawTick(tick, now_ns, self._in, pub, faults, cleared, pwm, frames, self._rx, tx, timing, None,
+                          n_frames, self.can_epoch_s)
+            self._in = {}
+            self.ticks += 1
+            self.frames_total += n_frames
+            self.last_tick = tick
+            self.sink.write(raw)
+            return raw
+        except Exception as exc:  # noqa: BLE001 - the recording's failure, not the run's (on_error)
+            self._failed(exc)
+            return None
 
     def finish(self) -> RawTick | None:
         """After the firmware closed its parts: what it sent after the last tick."""
         if self.closed:
             return None
         t_ns = ((self.last_tick if self.last_tick is not None else -1) + 1) * self.tick_ns
-        self._drain("close", t_ns)
-        tx = {tap.port: tap.take_tx() for tap in self.serial_taps}
-        tx = {k: v for k, v in tx.items() if v}
-        frames, self._frames = self._frames, []
+        self._drain(self.can_sources, "close")
+        tx = {tap.port: tap.take_tx() for tap in self.serial_taps if tap.tx_pending}
+        frames, n_frames = self._frames, self._n_frames
+        self._frames, self._n_frames = [], 0
         if not (frames or tx):
             return None
-        raw = RawTick(None, t_ns, frames=frames, tx=tx, phase="close")
-        self.frames_total += len(frames)
+        raw = RawTick(None, t_ns, frames=frames, tx=tx, phase="close", n_frames=n_frames, can_epoch_s=self.can_epoch_s)
+        self.frames_total += n_frames
         self.sink.write(raw)
         return raw
 

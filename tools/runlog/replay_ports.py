@@ -54,10 +54,12 @@ class ReplayBus(can.BusABC):
             return self._pending.popleft(), False
         return None, False
 
-    # the recorder's CanSource side
-    def drain(self, phase: str) -> list[can.Message]:
+    # the recorder's CanSource side: the direction is known when a frame is offered or sent
+    phased = False
+
+    def drain(self, phase: str) -> list[tuple[can.Message, bool]]:
         out, self._journal = self._journal, []
-        return out
+        return [(m, m.is_rx) for m in out]
 
     def close(self) -> None:
         """The recorder is done with it; the firmware's ports close it (shutdown)."""

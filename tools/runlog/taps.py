@@ -1,14 +1,17 @@
 """Where a recorder gets the traffic of the firmware's ports, without touching them.
 
-- CAN: :class:`CanSniffer` is a second end on the firmware's bus, like
-  ``candump``: every frame on the wire, both directions. On SocketCAN python-can
-  marks the frames other sockets of this host sent (``MSG_DONTROUTE``) as
-  ``is_rx = False``: those are the firmware's. On the simulator's in-process
-  ``virtual`` bus every frame arrives ``is_rx = True``, so the direction comes
-  from *when* it was sent: the simulated devices send only while the world
-  steps (before the tasks), the firmware only while its tasks run or between
-  ticks (a safe stop). The recorder drains the sniffer at those boundaries and
-  passes the phase in.
+- CAN: a second end on the firmware's bus, like ``candump``: every frame on the
+  wire, both directions. On the simulator's own wire (:class:`WireTap`, an end of
+  the world's :class:`~sim_hal.can_bus.CanWire`) each frame is kept as it is sent,
+  with its direction: the simulated devices send only while the world steps their
+  devices (``SimWorld.stepping``), the firmware only while its tasks run or between
+  ticks (a safe stop). Nothing is polled: the recorder takes the list once a tick.
+  :class:`CanSniffer` is a python-can bus end: on SocketCAN python-can marks the
+  frames other sockets of this host sent (``MSG_DONTROUTE``) as ``is_rx = False``
+  (the firmware's); on python-can's ``virtual`` bus (a channel named for sharing)
+  every frame arrives ``is_rx = True``, so the direction comes from *when* it is
+  drained: the recorder drains such a sniffer (``phased``) before the devices step,
+  after they stepped and after the tasks, and passes the phase in.
 - Serial: :class:`CableTap` sits in the simulator's in-memory cable
   (:class:`sim_hal.serial_pipe.MemorySerial` pair) like a Y-cable: it records
   what each end delivers to the other, at the moment it is delivered.
@@ -20,83 +23,87 @@ manifest says which ports were recorded and how.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from typing import Any, Protocol
 
 import can
 
 from hal.pwm import PwmOutput
+from sim_hal.can_bus import CanWire, LockstepCanBus
 from sim_hal.serial_pipe import MemorySerial
 
 log = logging.getLogger(__name__)
+
+Seen = tuple[can.Message, bool]  # a frame and its direction from the firmware's side (True: the firmware received it)
 
 
 class CanSource(Protocol):
     port: str
     how: str
+    #: whether the direction comes from when the source is drained (then it is drained before the devices
+    #: step, after they stepped and after the tasks); otherwise it is drained once, after the tasks
+    phased: bool
 
-    def drain(self, phase: str) -> list[can.Message]:
-        """Frames seen since the last drain, oldest first, ``is_rx`` from the firmware's side."""
+    def drain(self, phase: str) -> list[Seen]:
+        """Frames seen since the last drain, oldest first, each with its direction."""
         ...
 
     def close(self) -> None: ...
 
 
+class WireTap(LockstepCanBus):
+    """An end on the simulator's CAN wire that keeps every frame as it is sent, with its direction."""
+
+    phased = False
+
+    def __init__(self, port: str, wire: CanWire, stepping: Callable[[], bool], how: str) -> None:
+        super().__init__(wire)
+        self.port = port
+        self.how = how
+        self._stepping = stepping
+        self._seen: list[Seen] = []
+
+    def deliver(self, frame: can.Message) -> None:
+        # the wire hands every end the one frame object: it is kept as it is (nothing changes a sent frame)
+        self._seen.append((frame, self._stepping()))
+
+    def drain(self, phase: str) -> list[Seen]:
+        out = self._seen
+        if not out:
+            return []
+        self._seen = []
+        return out
+
+    def close(self) -> None:
+        self.shutdown()
+
+
 class CanSniffer:
-    """A listening end on a bus; ``direction`` is 'phase' (sim) or 'flags' (SocketCAN)."""
+    """A listening python-can end on a bus; ``direction`` is 'phase' (python-can's virtual) or 'flags' (SocketCAN)."""
 
     def __init__(self, port: str, bus: can.BusABC, direction: str, how: str) -> None:
         self.port = port
         self.bus = bus
         self.direction = direction
+        self.phased = direction == "phase"
         self.how = how
 
-    def drain(self, phase: str) -> list[can.Message]:
+    def drain(self, phase: str) -> list[Seen]:
         out = []
+        rx = phase == "pre"
         while True:
             msg = self.bus.recv(timeout=0)
             if msg is None:
                 return out
-            if self.direction == "phase":
-                msg.is_rx = phase == "pre"
-            out.append(msg)
+            out.append((msg, rx if self.phased else msg.is_rx))
 
     def close(self) -> None:
         self.bus.shutdown()
 
 
-class _TapEnd:
-    """Stands in for ``target`` as its peer's peer: records, then delivers (``target`` is the real end)."""
-
-    def __init__(self, target: MemorySerial, sink: bytearray) -> None:
-        self.target = target
-        self.sink = sink
-
-    @property
-    def is_open(self) -> bool:
-        return self.target.is_open
-
-    @property
-    def unplugged(self) -> bool:
-        return self.target.unplugged
-
-    @property
-    def baudrate(self) -> int:
-        # read by the simulated IMU every tick: a property, where __getattr__ would first fail a lookup
-        return self.target.baudrate
-
-    def deliver(self, data: bytes) -> None:
-        self.sink += data
-        self.target.deliver(data)
-
-    def __getattr__(self, name: str) -> Any:
-        # anything else (baudrate, name...) is the end's own: the tap is invisible to the devices
-        if name in ("target", "sink"):
-            raise AttributeError(name)
-        return getattr(self.target, name)
-
-
 class CableTap:
-    """A Y-cable in an in-memory serial line: ``take_rx()`` is what the host end got."""
+    """A Y-cable in an in-memory serial line: ``take_rx()`` is what the host end got, ``take_tx()`` what the device
+    end got, each kept as it is delivered (the ends' ``monitor``): nothing stands between the ends."""
 
     how = "tap in the simulated cable"
 
@@ -104,32 +111,30 @@ class CableTap:
         device = host.peer
         if not isinstance(device, MemorySerial):
             raise TypeError(f"serial port {port!r} has no simulated device at its other end")
+        if host.monitor is not None or device.monitor is not None:
+            raise ValueError(f"serial port {port!r} is tapped already")
         self.port = port
         self.host = host
         self.device = device
-        self._rx = bytearray()
-        self._tx = bytearray()
-        device.peer = _TapEnd(host, self._rx)  # type: ignore[assignment]  # a tap stands in for the cable's far end (what peer needs of it: deliver)
-        host.peer = _TapEnd(device, self._tx)  # type: ignore[assignment]  # a tap stands in for the cable's far end (what peer needs of it: deliver)
+        self.rx_pending = bytearray()  # what the host end got since the last take_rx
+        self.tx_pending = bytearray()
+        host.monitor = self.rx_pending
+        device.monitor = self.tx_pending
 
     def take_rx(self) -> bytes:
-        if not self._rx:
-            return b""
-        out = bytes(self._rx)
-        self._rx.clear()
+        out = bytes(self.rx_pending)
+        self.rx_pending.clear()
         return out
 
     def take_tx(self) -> bytes:
-        if not self._tx:
-            return b""
-        out = bytes(self._tx)
-        self._tx.clear()
+        out = bytes(self.tx_pending)
+        self.tx_pending.clear()
         return out
 
     def close(self) -> None:
         """Take the tap out; the cable works as before."""
-        self.device.peer = self.host
-        self.host.peer = self.device
+        self.host.monitor = None
+        self.device.monitor = None
 
 
 def serial_tap(port: str, obj: Any) -> CableTap | None:
