@@ -3,9 +3,10 @@
 :class:`RunRecording` finds the ports the firmware opened, puts a tap on each
 that can be tapped (see :mod:`tools.runlog.taps`), writes the manifest and the
 configuration, and hooks a :class:`~tools.runlog.recorder.Recorder` into the
-scheduler: the CAN sniffer's gap drain is the first simulated device (so it
-runs before any device sends), the inputs are read after the world stepped,
-the outputs after the tasks. The tick only hands references to a bounded queue
+scheduler: the inputs are read after the world stepped, the outputs and the
+tick's CAN frames after the tasks (a python-can sniffer whose direction comes
+from the phase is also drained first thing in the world's step, before any
+device sends). The tick only hands references to a bounded queue
 (:class:`~tools.runlog.handoff.Handoff`); the writer thread encodes and writes
 the MCAP file (:class:`~tools.runlog.mcap_sink.McapSink`). A full queue or a failed
 writer is a fault (``log-overflow``, ``run-log-failed``, action ``log``), reported
