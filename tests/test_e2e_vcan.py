@@ -53,7 +53,7 @@ from firmware_py.config.control import KinematicsConfig
 from sim_hal.plant.tail import TailPlantConfig
 from sim_hal.serve.socketcan import socketcan_up
 from sim_hal.serve.tap import read_tap
-from procs import READY_S, RUN_READY, SIM_READY, Proc, wait_until
+from procs import READY_S, RUN_READY, SIM_READY, Proc, wait_until, without_fifo
 
 CHANNEL = "vcan0"
 RUN_S = 7.0          # firmware real time before SIGTERM (>= 5 s asked)
@@ -104,9 +104,7 @@ def _firmware_prefix() -> list[str]:
     to normal scheduling (it says so in the run summary); with a spare core nothing
     changes.
     """
-    if not _one_cpu() or os.geteuid() != 0 or not shutil.which("setpriv"):
-        return []
-    return ["setpriv", "--bounding-set", "-sys_nice", "--inh-caps", "-sys_nice", "--"]
+    return without_fifo() if _one_cpu() else []
 
 
 class Capture:
