@@ -32,12 +32,14 @@ class RecordingPwm(PwmOutput):
         self._enabled = False
         self.trace: deque[PwmEdge] = deque(maxlen=history)
         self.writes = 0
+        self.changes = 0  # how many times the output changed (a recorder compares this one number per tick)
         self.fail_writes = False
 
     def _now(self) -> int:
         return int(self._clock.now_ns())
 
     def _record(self) -> None:
+        self.changes += 1
         self.trace.append(PwmEdge(self._now(), self._pulse_ns, self._period_ns, self._enabled))
 
     def _check_fault(self, what: str) -> None:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import time
+from operator import attrgetter
 from dataclasses import dataclass, field
 from collections.abc import Callable
 from typing import Any, Protocol
@@ -120,6 +121,8 @@ def encode_tick(raw: RawTick) -> TickRecord:
                       {k: v for k, v in raw.tx.items() if v}, raw.timing, [type(smp.value) for _, smp in raw.pub])
 
 
+_CHANGES = attrgetter("changes")  # a simulated PWM's change count, read in C
+
 #: what the hardware conditions are when nothing says otherwise (not written until they change)
 _DEFAULT_HW: dict[str, Any] = {"clock_offset_ns": 0}
 
@@ -177,6 +180,10 @@ class Recorder:
         self._flag_attrs = ["unplugged"] * len(self._hosts) + ["fail_writes"] * len(self._fail_ports)
         self._pwm_ports = list(self.pwm.items())
         self._pwm_raw = {n: (p.pulse_ns, p.period_ns, p.enabled) for n, p in self._pwm_ports}
+        # the simulated PWM counts its changes: one number per port to compare per tick; other ports are read each tick
+        self._pwm_counted = [p for _, p in self._pwm_ports if isinstance(getattr(p, "changes", None), int)]
+        self._pwm_uncounted = len(self._pwm_counted) != len(self._pwm_ports)
+        self._pwm_changes = list(map(_CHANGES, self._pwm_counted))
         self._timing = timing
         self._w_pre = 0.0
         self.ticks = 0
@@ -248,6 +255,21 @@ class Recorder:
         except Exception as exc:  # noqa: BLE001 - the recording's failure, not the run's (on_error)
             self._failed(exc)
 
+    def _pwm_changed(self) -> dict[str, list[int | bool]]:
+        """The PWM outputs whose state differs from the last recorded (each read through its port)."""
+        self._pwm_changes = list(map(_CHANGES, self._pwm_counted))
+        pwm: dict[str, list[int | bool]] = {}
+        raw_last = self._pwm_raw
+        for name, port in self._pwm_ports:
+            st_raw = (port.pulse_ns, port.period_ns, port.enabled)  # compared as read, converted only on a change
+            if st_raw != raw_last[name]:
+                raw_last[name] = st_raw
+                st = pwm_state(port)
+                if st != self._pwm_last[name]:
+                    pwm[name] = st
+                    self._pwm_last[name] = st
+        return pwm
+
     def _conditions(self, now_ns: int) -> tuple[Any, ...]:
         """Hardware conditions a fault can change and the firmware reacts to (replay sets them again)."""
         flags = map(getattr, self._flag_objs, self._flag_attrs)  # read in C: one pass over (object, attribute) pairs
@@ -277,15 +299,8 @@ class Recorder:
                 cleared = sup.cleared[self._n_cleared:]
                 self._n_cleared = len(sup.cleared)
             pwm: dict[str, list[int | bool]] = {}
-            raw_last = self._pwm_raw
-            for name, port in self._pwm_ports:
-                st_raw = (port.pulse_ns, port.period_ns, port.enabled)  # compared as read, converted only on a change
-                if st_raw != raw_last[name]:
-                    raw_last[name] = st_raw
-                    st = pwm_state(port)
-                    if st != self._pwm_last[name]:
-                        pwm[name] = st
-                        self._pwm_last[name] = st
+            if self._pwm_changes != list(map(_CHANGES, self._pwm_counted)) or self._pwm_uncounted:
+                pwm = self._pwm_changed()
             tx = {tap.port: tap.take_tx() for tap in self.serial_taps if tap.tx_pending}
             frames = self._frames
             n_frames = self._n_frames
