@@ -60,6 +60,7 @@ def test_can_log_is_python_can_readable_with_both_directions(dolphin_log):
     tx = [f for f in frames if not f.is_rx]
     rx = [f for f in frames if f.is_rx]
     assert tx and rx, "the firmware's requests (T) and the motor's replies (R) are both there"
+    _replies_follow_requests(frames)
     motor_id = 1
     assert all(f.arbitration_id & 0xF == motor_id for f in frames)  # id = command << 4 | motor id
     assert {f.channel for f in frames} == {"motor"}
@@ -331,3 +332,36 @@ def test_a_logged_run_never_collects_garbage_inside_its_ticks(tmp_path):
         s.close()
     assert inside == []
     assert RunLog(tmp_path / "log").manifest["ticks"] >= 2000
+
+
+@pytest.mark.live
+def test_a_named_python_can_channel_in_real_time_is_recorded_with_both_directions(tmp_path):
+    """A channel named for sharing is python-can's virtual bus, not the simulator's wire: its sniffer tells the
+    directions by the tick's phase (drained before the devices step, after, and after the tasks). Every reply the
+    log marks R follows a request marked T with the same identifier (id = command << 4 | motor id)."""
+    import os
+
+    s = open_session(load_config(None, profile="dolphin"), hal="sim", realtime=True,
+                     can_channel=f"caudal-test-{os.getpid()}", log_dir=tmp_path / "log")
+    try:
+        assert [src.phased for src in s.recording.rec.can_sources] == [True]
+        s.firmware.run(0.3)
+    finally:
+        s.close()
+    frames = list(can.LogReader(str(tmp_path / "log" / "can.log")))
+    assert frames and not frames[0].is_rx
+    assert any(f.is_rx for f in frames) and any(not f.is_rx for f in frames)
+    _replies_follow_requests(frames)
+
+
+def _replies_follow_requests(frames: list[can.Message]) -> None:
+    """Every frame marked R (the motor's reply) has a request marked T with its identifier before it."""
+    from collections import Counter
+
+    asked: Counter[int] = Counter()
+    for f in frames:
+        if f.is_rx:
+            assert asked[f.arbitration_id] > 0, f"a reply {f} the log has before its request"
+            asked[f.arbitration_id] -= 1
+        else:
+            asked[f.arbitration_id] += 1
