@@ -54,6 +54,7 @@ class HtMotorEmulator:
         self.plant = MotorPlant(self.params)
         self.output = output  # called with the true output angle (deg) after each step
         self._world: Any = None
+        self._push_angle: Callable[[float], None] | None = None  # world.tail.set_gamma2_deg, once the world has a tail
         self._last_ns: int | None = None
         self._replies: list[tuple[int, int, str, dict[str, Any] | None]] = []
         self._seq = 0
@@ -141,10 +142,10 @@ class HtMotorEmulator:
         while self._replies and self._replies[0][0] <= now_ns:
             _, _, command, values = heapq.heappop(self._replies)
             self._send(command, values)
-        sink = self.output
+        sink = self.output or self._push_angle
         if sink is None and self._world is not None:
-            tail = getattr(self._world, "tail", None)
-            sink = getattr(tail, "set_gamma2_deg", None)
+            tail = getattr(self._world, "tail", None)  # built after the motor: looked up until it is there
+            sink = self._push_angle = getattr(tail, "set_gamma2_deg", None)
         if sink is not None:
             sink(self.plant.output_deg)
 

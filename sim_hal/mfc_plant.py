@@ -148,6 +148,11 @@ class MfcPlant:
         self.strains = [0.0, 0.0]
         self._last_ns: int | None = None
         self.geometry = SpineGeometry(cfg.segment_mm, cfg.passive_mm, cfg.b_mm)
+        self._gains = ((cfg.k1_per_v, cfg.u_off1_v), (cfg.k2_per_v, cfg.u_off2_v))
+        self._lag: tuple[float, float] = (-1.0, 0.0)  # (dt, the amplifiers' lag factor at that dt): once per dt
+        # per channel: (enabled, pulse_ns) last seen -> (commanded volts or None, asked volts or None, breach 0/1)
+        self._decoded: list[tuple[tuple[bool, int], tuple[float | None, float | None, int]] | None] = [None] * len(pwms)
+        self._noise: list[float] = []  # the gauges' noise, drawn in blocks: the same numbers, in the same order
 
     def decode(self, pwm: RecordingPwm) -> float | None:
         """The voltage a channel's pulse commands, or None (no command)."""
@@ -160,33 +165,55 @@ class MfcPlant:
         i = min(max(bisect.bisect_right(cp, p_us), 1), len(cp) - 1)
         return cv[i - 1] + (p_us - cp[i - 1]) * (cv[i] - cv[i - 1]) / (cp[i] - cp[i - 1])
 
+    def _channel(self, pwm: RecordingPwm) -> tuple[float | None, float | None, int]:
+        """(commanded volts or None, volts asked for or None when no pulse, 1 if that is a breach) of a channel."""
+        v = self.decode(pwm)
+        if not (pwm.enabled and pwm.pulse_ns > 0):
+            return v, None, 0
+        if v is None:  # beyond the table: what the amplifier does is unknown, so it counts as a breach
+            return v, self._cal_v[0] if pwm.pulse_ns / 1000.0 < self._cal_p[0] else self._cal_v[-1], 1
+        return v, v, int(not P1_MIN_VOLTS <= v <= P1_MAX_VOLTS)
+
+    def _gauge_noise_v(self) -> float:
+        """The next gauge noise sample: ``rng.normal`` drawn 256 at a time (numpy's Generator gives a block the
+        same numbers as as many single draws: one call instead of one per gauge and tick)."""
+        if not self._noise:
+            self._noise = self.rng.normal(0.0, self.cfg.gauge_noise_v, size=256).tolist()
+            self._noise.reverse()
+        return self._noise.pop()
+
     def step(self, now_ns: int) -> None:
         c = self.cfg
         dt = 0.0 if self._last_ns is None else max(0, now_ns - self._last_ns) / 1e9
         self._last_ns = now_ns
-        a = 1.0 - math.exp(-2.0 * math.pi * c.amp_bandwidth_hz * dt)
+        if self._lag[0] != dt:  # the same every lockstep tick
+            self._lag = (dt, 1.0 - math.exp(-2.0 * math.pi * c.amp_bandwidth_hz * dt))
+        a = self._lag[1]
+        volts, commanded, decoded = self.volts, self.commanded, self._decoded
         for i, pwm in enumerate(self.pwms):
-            v = self.decode(pwm)
-            if pwm.enabled and pwm.pulse_ns > 0:
-                if v is None:  # beyond the table: what the amplifier does is unknown, so it counts as a breach
-                    self.out_of_limit_steps += 1
-                    ask = self._cal_v[0] if pwm.pulse_ns / 1000.0 < self._cal_p[0] else self._cal_v[-1]
-                else:
-                    ask = v
-                    self.out_of_limit_steps += not P1_MIN_VOLTS <= v <= P1_MAX_VOLTS
-                self.min_commanded[i] = min(self.min_commanded[i], ask)
-                self.max_commanded[i] = max(self.max_commanded[i], ask)
-            self.commanded[i] = 0.0 if v is None else v
-            self.volts[i] += (self.commanded[i] - self.volts[i]) * a
-        gains = ((c.k1_per_v, c.u_off1_v), (c.k2_per_v, c.u_off2_v))
+            key = (pwm.enabled, pwm.pulse_ns)
+            seen = decoded[i]
+            if seen is not None and seen[0] == key:  # the same pulse: min/max already hold its voltage
+                v, ask, breach = seen[1]
+                self.out_of_limit_steps += breach
+            else:
+                v, ask, breach = found = self._channel(pwm)
+                decoded[i] = (key, found)
+                if ask is not None:
+                    self.out_of_limit_steps += breach
+                    self.min_commanded[i] = min(self.min_commanded[i], ask)
+                    self.max_commanded[i] = max(self.max_commanded[i], ask)
+            commanded[i] = 0.0 if v is None else v
+            volts[i] += (commanded[i] - volts[i]) * a
+        noisy = c.gauge_noise_v > 0
         for j in range(2):
-            diff = self.volts[2 * j] - self.volts[2 * j + 1]
+            diff = volts[2 * j] - volts[2 * j + 1]
             hyst = self.hysteresis[j]
             inst = self.gain_per_volt * (hyst(diff) if hyst is not None else diff)
             eps = self.modes[j](self.creep[j](inst, dt), dt)
             self.strains[j] = eps
-            k, u_off = gains[j]
-            u = u_off + eps / k + (self.rng.normal(0.0, c.gauge_noise_v) if c.gauge_noise_v > 0 else 0.0)
+            k, u_off = self._gains[j]
+            u = u_off + eps / k + (self._gauge_noise_v() if noisy else 0.0)
             if j < len(self.adcs):
                 self.adcs[j].set_volts(min(max(u, 0.0), 3.3))
 

@@ -165,3 +165,28 @@ def test_the_simulated_camera_sees_the_markers_with_the_seeds_optical_noise():
     assert np.allclose(seen[:, :, 1].mean(axis=0), true_y, atol=0.003)
     assert np.std(seen[:, :, 1] - true_y) == pytest.approx(0.007, rel=0.15)
     assert r.plant.true_tip_mm()[1] == pytest.approx(float(r.plant.true_spine_y_mm(188.0)))
+
+
+def test_the_gauge_noise_is_the_seeded_normal_stream_sample_by_sample():
+    """Each gauge reading carries the next draw of ``default_rng(seed).normal(0, sd)``, gauge 1 then gauge 2 per
+    step, over many steps (the plant draws them in blocks: the same numbers as one draw at a time)."""
+    sd = 0.002
+    r = Rig(gauge_noise_v=sd, **STATIC)
+    ref = np.random.default_rng(1)
+    for _ in range(700):
+        r.run(1)
+        for adc, (k, u_off), eps in zip(r.adcs, ((r.cfg.k1_per_v, r.cfg.u_off1_v), (r.cfg.k2_per_v, r.cfg.u_off2_v)),
+                                        r.plant.strains):
+            assert adc.volts == min(max(u_off + eps / k + ref.normal(0.0, sd), 0.0), 3.3)
+
+
+def test_a_pulse_held_still_counts_its_breach_at_every_step():
+    r = Rig(**STATIC)
+    r.pwms[0].write_pulse_ns(2_100_000)  # beyond the table's 2000 us: counted as a breach, asked at +1500 V
+    r.run(5)
+    assert r.plant.out_of_limit_steps == 5
+    assert r.plant.max_commanded[0] == 1500.0
+    r.pwms[0].write_pulse_ns(1_500_000)
+    r.run(3)
+    assert r.plant.out_of_limit_steps == 5
+    assert r.plant.min_commanded[0] == 500.0 and r.plant.max_commanded[0] == 1500.0

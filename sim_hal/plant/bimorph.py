@@ -33,12 +33,13 @@ from firmware_py.models.linear import discretise, mode_matrices
 class PrandtlIshlinskii:
     """``(1 − c)·v + c·mean(play_r(v))`` over thresholds r_j = (j − ½)/n · r_max."""
 
-    __slots__ = ("c", "r", "y")
+    __slots__ = ("c", "r", "y", "_last")
 
     def __init__(self, c: float, r_max: float, n: int = 8) -> None:
         self.c = c
         self.r = [(j + 0.5) / n * r_max for j in range(n)]
         self.y = [0.0] * n
+        self._last: tuple[float, float] | None = None  # (input, output) of the last call
 
     @classmethod
     def for_fraction(cls, fraction: float, full_volts: float, n: int = 8) -> PrandtlIshlinskii:
@@ -50,6 +51,9 @@ class PrandtlIshlinskii:
         return cls(4.0 * fraction / (1.0 + fraction), 0.5 * full_volts, n)
 
     def __call__(self, v: float) -> float:
+        last = self._last
+        if last is not None and last[0] == v:  # every play already within v +- r: nothing moves
+            return last[1]
         ys = self.y
         acc = 0.0
         for j, r in enumerate(self.r):
@@ -57,7 +61,9 @@ class PrandtlIshlinskii:
             y = v - r if y < v - r else v + r if y > v + r else y
             ys[j] = y
             acc += y
-        return (1.0 - self.c) * v + self.c * acc / len(ys)
+        out = (1.0 - self.c) * v + self.c * acc / len(ys)
+        self._last = (v, out)
+        return out
 
     def first_loading(self, v: float) -> float:
         """The output reached from rest (every play at 0) by a monotonic move to ``v`` ≥ 0."""
@@ -67,14 +73,17 @@ class PrandtlIshlinskii:
 class Creep:
     """A slow extra strain, ``fraction`` of the instantaneous one, with time constant ``tau_s``."""
 
-    __slots__ = ("fraction", "tau_s", "value")
+    __slots__ = ("fraction", "tau_s", "value", "_dt", "_gain")
 
     def __init__(self, fraction: float, tau_s: float) -> None:
         self.fraction, self.tau_s, self.value = fraction, tau_s, 0.0
+        self._dt, self._gain = -1.0, 0.0  # the step's gain, formed once per dt (the same every lockstep tick)
 
     def __call__(self, inst: float, dt_s: float) -> float:
         if self.fraction > 0.0:
-            self.value += (self.fraction * inst - self.value) * (1.0 - math.exp(-dt_s / self.tau_s))
+            if dt_s != self._dt:
+                self._dt, self._gain = dt_s, 1.0 - math.exp(-dt_s / self.tau_s)
+            self.value += (self.fraction * inst - self.value) * self._gain
         return inst + self.value
 
 

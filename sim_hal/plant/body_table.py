@@ -74,7 +74,7 @@ def _columns(theta: NDArray[np.float64], s: NDArray[np.float64], length: float, 
     return out
 
 
-_BUILT: dict[bytes, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+_BUILT: dict[bytes, tuple[NDArray[np.float64], NDArray[np.float64], list[list[float]], list[list[float]]]] = {}
 
 
 class BodyTable:
@@ -90,14 +90,21 @@ class BodyTable:
         if built is None:
             grid = self._theta0 + np.arange(2 * n + 1) * _STEP_RAD
             table = _columns(grid, s_m, length_m, drag, added, mass, weight_each)
-            built = _BUILT[key] = (table, np.diff(table, axis=0))
-        self.table, self._delta = built
+            delta = np.diff(table, axis=0)
+            built = _BUILT[key] = (table, delta, table.tolist(), delta.tolist())
+        self.table, self._delta, self._rows, self._deltas = built
         self._last = len(self.table) - 2
 
-    def row(self, theta: float) -> list[float]:
-        """The columns at ``theta`` (clamped to the table's +-135 deg)."""
+    def at(self, theta: float) -> tuple[list[float], list[float], float]:
+        """(row, its difference to the next row, the fraction between them) at ``theta`` (clamped to the
+        table's +-135 deg): column ``c`` is ``row[c] + f * next[c]``. Plain floats: a caller that needs a
+        few columns forms only those (numpy on a row of 25 costs more than the arithmetic)."""
         x = (theta - self._theta0) / _STEP_RAD
         i = int(x)
         i = 0 if i < 0 else self._last if i > self._last else i
-        f = x - i
-        return (self.table[i] + f * self._delta[i]).tolist()
+        return self._rows[i], self._deltas[i], x - i
+
+    def row(self, theta: float) -> list[float]:
+        """The columns at ``theta`` (clamped to the table's +-135 deg)."""
+        r, d, f = self.at(theta)
+        return [a + f * b for a, b in zip(r, d)]

@@ -39,15 +39,15 @@ class RigidPlane:
         self._wet = wet
 
     def terms(self, xi: float, rate: float) -> tuple[float, float]:
-        r = self.table.row(xi)
-        jx, jz, bx, bz = r[2], r[3], r[4], r[5]
+        r, d, f = self.table.at(xi)  # only the eight columns used, each as BodyTable.row forms it
+        jx, jz, bx, bz = r[2] + f * d[2], r[3] + f * d[3], r[4] + f * d[4], r[5] + f * d[5]
         c, s = math.cos(xi), math.sin(xi)
         j_n = -jx * s + jz * c
         j_e = jx * c + jz * s
         m, sg = self._m, self._sg
-        inertia = -r[GEN + 2] + m * (jx * jx + jz * jz + 2.0 * sg * j_n) + self._i
+        inertia = -(r[GEN + 2] + f * d[GEN + 2]) + m * (jx * jx + jz * jz + 2.0 * sg * j_n) + self._i
         sq = rate * rate
-        force = (r[GEN] * rate * abs(rate) + r[GEN + 1] * sq + r[GEN + 3]
+        force = ((r[GEN] + f * d[GEN]) * rate * abs(rate) + (r[GEN + 1] + f * d[GEN + 1]) * sq + (r[GEN + 3] + f * d[GEN + 3])
                  - m * sq * (bx * jx + bz * jz + sg * (-bx * s + bz * c - j_e)))
         if self._static is not None:
             force += self._static(xi)

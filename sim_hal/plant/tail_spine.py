@@ -158,20 +158,9 @@ class TendonSpine:
     def gravity_pitch_nmm(self, theta_rad: float) -> float:
         """The generalized force of weight and buoyancy on the pitch bend, N·mm (negative: droops):
         each load times how far its point rises per radian of bend (virtual work)."""
-        return -(self._weight_n * self._rise_mm(self.cfg.cg_mm, theta_rad)
-                 - self._buoyancy_n * self._rise_mm(self.cfg.cb_mm, theta_rad))
-
-    def _rise_mm(self, s_mm: float, theta_rad: float) -> float:
-        """d z / d theta of the point at arc length ``s_mm`` on the bent tail (mm per rad)."""
         l = self.kin.l_mm
-        if s_mm > l:
-            return self._rise_mm(l, theta_rad) + (s_mm - l) * math.cos(theta_rad)
-        u = theta_rad * s_mm / l
-        if abs(u) < 1e-3:
-            slope = 0.5 - u * u / 8.0
-        else:
-            slope = (u * math.sin(u) - 1.0 + math.cos(u)) / (u * u)  # d/du of (1 - cos u) / u
-        return s_mm * s_mm / l * slope
+        return -(self._weight_n * _rise_mm(self.cfg.cg_mm, theta_rad, l)
+                 - self._buoyancy_n * _rise_mm(self.cfg.cb_mm, theta_rad, l))
 
     # ---- the static balance -------------------------------------------------------------------
     def equilibrium(self, gamma1_rad: float, gamma2_rad: float,
@@ -272,3 +261,21 @@ class TendonSpine:
             t1, t2 = q / qa, fa / q
             t = t1 if -1e-9 <= t1 <= 1.0 + 1e-9 else t2
         return a + min(max(t, 0.0), 1.0) * (b - a)
+
+
+def _arc_rise_mm(s_mm: float, theta_rad: float, l: float) -> float:
+    """d z / d theta of the point at arc length ``s_mm <= l`` on the bent spine (mm per rad)."""
+    u = theta_rad * s_mm / l
+    if abs(u) < 1e-3:
+        slope = 0.5 - u * u / 8.0
+    else:
+        slope = (u * math.sin(u) - 1.0 + math.cos(u)) / (u * u)  # d/du of (1 - cos u) / u
+    return s_mm * s_mm / l * slope
+
+
+def _rise_mm(s_mm: float, theta_rad: float, l: float) -> float:
+    """d z / d theta of the point at arc length ``s_mm`` on the bent tail (mm per rad): along the arc within
+    the spine of length ``l``, then straight along the fluke."""
+    if s_mm > l:
+        return _arc_rise_mm(l, theta_rad, l) + (s_mm - l) * math.cos(theta_rad)
+    return _arc_rise_mm(s_mm, theta_rad, l)
