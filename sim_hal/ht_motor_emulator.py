@@ -61,6 +61,7 @@ class HtMotorEmulator:
         self.answering = True
         self.acting = True
         self.extra_delay_ns = 0
+        self._latency_ns = round(self.params.latency_us * 1e3)
         self.counts = {"requests": 0, "replies": 0, "ignored": 0, "bad_frames": 0, "refused": 0, "bus_errors": 0}
         self.bus_down_since_ns: int | None = None  # the interface failed then and has not worked since
         # commands answered with the status layout (voltage first), the others with their own
@@ -168,7 +169,7 @@ class HtMotorEmulator:
         self.counts["requests"] += 1
         fixed = self._act(d.command, d.values)
         if self.answering:
-            due = rx_ns + round(self.params.latency_us * 1e3) + self.extra_delay_ns
+            due = rx_ns + self._latency_ns + self.extra_delay_ns
             heapq.heappush(self._replies, (due, self._seq, d.command, fixed))
             self._seq += 1
 

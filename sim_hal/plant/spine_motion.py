@@ -71,6 +71,8 @@ class SpineMotion:
         self.planes = planes
         self.step_ns = max(1, step_ns)
         sp = self.spine
+        # the spine's constants, read once instead of through its properties at every step
+        self._pairs, self._drive, self._k_spine = sp.pairs, sp.drive_mm, sp.stiffness_nmm_per_rad * 1e-3
         self._c = []
         for j, plane in enumerate(planes):
             pair = sp.pairs[j]
@@ -95,31 +97,30 @@ class SpineMotion:
         """Integrate ``dt_ns`` with the discs held at these angles."""
         left = dt_ns
         t = t_end_ns - dt_ns
+        ext1, ext2 = self.spine.external_moment_nm  # set between advances, never during one
         while left > 0:
             h_ns = self.step_ns if left > self.step_ns else left
             left -= h_ns
             t += h_ns
             h = h_ns / 1e9
-            self._step(0, h, gamma1_rad, t)
-            self._step(1, h, gamma2_rad, t)
+            self._step(0, h, gamma1_rad, t, ext1)
+            self._step(1, h, gamma2_rad, t, ext2)
 
     def disc_torque(self, j: int, gamma_rad: float) -> tuple[float, float]:
         """(N m, N m/rad) disc ``j`` must give to hold its tendons at ``gamma_rad``, the bend as it is now."""
         return self.spine.disc_torque(j, gamma_rad, self.xi[j])
 
-    def _step(self, j: int, h: float, gamma: float, t_ns: int) -> None:
+    def _step(self, j: int, h: float, gamma: float, t_ns: int, ext: float) -> None:
         plane = self.planes[j]
         v = self.rate[j]
-        sp = self.spine
-        ext = sp.external_moment_nm[j]
         if v == 0.0 and self._still_at[j] == (gamma, ext) and plane.still:
             return  # stuck, nothing changed: it stays
         xi = self.xi[j]
-        pair = sp.pairs[j]
+        pair = self._pairs[j]
         o = pair.offset_mm
-        tp, tm, kp, km = pair.tensions_n(sp.drive_mm[j] * gamma - o * xi)
+        tp, tm, kp, km = pair.tensions_n(self._drive[j] * gamma - o * xi)
         m, q = plane.terms(xi, v)
-        k_spine = sp.stiffness_nmm_per_rad * 1e-3
+        k_spine = self._k_spine
         k = o * o * (kp + km) * 1e-3 + k_spine
         c = self._c[j]
         force = o * (tp - tm) * 1e-3 - k_spine * xi - c * v + q + ext
