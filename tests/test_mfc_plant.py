@@ -190,3 +190,15 @@ def test_a_pulse_held_still_counts_its_breach_at_every_step():
     r.run(3)
     assert r.plant.out_of_limit_steps == 5
     assert r.plant.min_commanded[0] == 500.0 and r.plant.max_commanded[0] == 1500.0
+
+
+def test_the_hysteresis_is_rate_independent_an_input_held_changes_nothing():
+    """Holding an input for any number of steps gives the output of one step with it: the path, not the time."""
+    from sim_hal.plant.bimorph import PrandtlIshlinskii
+
+    inputs = [1500.0 * math.sin(k / 7.0) * math.exp(-k / 90.0) for k in range(200)]
+    once, held = PrandtlIshlinskii.for_fraction(0.15, 2000.0), PrandtlIshlinskii.for_fraction(0.15, 2000.0)
+    for k, v in enumerate(inputs):
+        out = once(v)
+        for _ in range(1 + k % 4):
+            assert held(v) == out
