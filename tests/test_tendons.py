@@ -148,3 +148,26 @@ def test_with_the_defaults_a_planar_sweep_misfits_as_the_seeds_did(plane, step):
     assert 0.99 < fit.r2 < 0.9999 and 0.2 < fit.rmse_deg < 2.0
     offset = KIN.b_mm if plane == 0 else KIN.a_mm
     assert 1.05 * offset < fit.offset_mm < 1.4 * offset  # effective: the stretch makes it look longer
+
+
+def _height_mm(s_mm: float, theta_rad: float, l_mm: float) -> float:
+    """How high the point at arc length ``s_mm`` is on a tail bent by ``theta_rad`` (constant curvature along
+    the spine of length ``l_mm``, then straight)."""
+    on_arc = min(s_mm, l_mm)
+    u = theta_rad * on_arc / l_mm
+    z = on_arc * (1.0 - math.cos(u)) / u if u != 0.0 else 0.0
+    return z + max(s_mm - l_mm, 0.0) * math.sin(theta_rad)
+
+
+@pytest.mark.parametrize("cg_mm, cb_mm", [(240.0, 215.0), (150.0, 120.0), (240.0, 180.0)])
+@pytest.mark.parametrize("theta_deg", [-60.0, -8.0, 0.01, 3.0, 45.0, 85.0])
+def test_weight_and_buoyancy_do_their_virtual_work_on_the_pitch_bend(cg_mm, cb_mm, theta_deg):
+    """The generalized force of gravity is -(W dz_cg/dtheta - B dz_cb/dtheta), the points on the fluke or on the
+    spine (derivative of the heights by central differences)."""
+    cfg = SpineConfig(cg_mm=cg_mm, cb_mm=cb_mm)
+    ts = _spine(spine=cfg)
+    th, h = math.radians(theta_deg), 1e-6
+    rise = [(_height_mm(s, th + h, KIN.l_mm) - _height_mm(s, th - h, KIN.l_mm)) / (2 * h) for s in (cg_mm, cb_mm)]
+    weight = cfg.tail_mass_kg * 9.80665
+    buoyancy = cfg.fluid_density_kg_m3 * cfg.displaced_volume_l * 1e-3 * 9.80665
+    assert ts.gravity_pitch_nmm(th) == pytest.approx(-(weight * rise[0] - buoyancy * rise[1]), rel=1e-6, abs=1e-6)

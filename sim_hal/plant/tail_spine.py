@@ -158,9 +158,11 @@ class TendonSpine:
     def gravity_pitch_nmm(self, theta_rad: float) -> float:
         """The generalized force of weight and buoyancy on the pitch bend, N·mm (negative: droops):
         each load times how far its point rises per radian of bend (virtual work)."""
-        l = self.kin.l_mm
-        return -(self._weight_n * _rise_mm(self.cfg.cg_mm, theta_rad, l)
-                 - self._buoyancy_n * _rise_mm(self.cfg.cb_mm, theta_rad, l))
+        l, cg, cb = self.kin.l_mm, self.cfg.cg_mm, self.cfg.cb_mm
+        if cg > l and cb > l:  # both on the fluke (the defaults): the spine's part of the rise is the same for both
+            arc, c = _arc_rise_mm(l, theta_rad, l), math.cos(theta_rad)
+            return -(self._weight_n * (arc + (cg - l) * c) - self._buoyancy_n * (arc + (cb - l) * c))
+        return -(self._weight_n * _rise_mm(cg, theta_rad, l) - self._buoyancy_n * _rise_mm(cb, theta_rad, l))
 
     # ---- the static balance -------------------------------------------------------------------
     def equilibrium(self, gamma1_rad: float, gamma2_rad: float,
