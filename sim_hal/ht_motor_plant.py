@@ -6,7 +6,9 @@ largest that can still brake onto the target at the acceleration limit
 at the acceleration limit. Speed loop and open-loop power (steady speed
 proportional to power) use the same acceleration limit; off free-wheels to
 rest at a friction deceleration. Integration is fixed-step (``substep_us``),
-so a result does not depend on how often the emulator is stepped.
+so a result does not depend on how often the emulator is stepped. A motor at
+rest (a substep that leaves it exactly as it was: off and still, or holding its
+target) is not stepped through the rest of the advance: a fixed point stays one.
 
 Defaults (stated, plausible for a 60 mm-class brushless servo driving a light
 traction disc): 400 rpm, 30,000 deg/s^2, 24 V; the tail at 3 Hz and 62 deg of
@@ -67,6 +69,11 @@ class MotorPlantConfig:
                " datasheet is not public)"})
     no_load_speed_rpm: float = field(default=400.0, metadata={"min": 1.0, "max": 10000.0, "unit": "rpm",
         "doc": "motor shaft speed at which the available torque falls to 0 (the supply against the back-EMF; at max_speed_rpm by default)"})
+
+
+def _same(a: float, b: float) -> bool:
+    """The same float, the sign of a zero included (a substep from -0.0 may differ from one from 0.0)."""
+    return a == b and math.copysign(1.0, a) == math.copysign(1.0, b)
 
 
 class MotorPlant:
@@ -146,8 +153,17 @@ class MotorPlant:
         self._carry_s -= n * self.substep_s
         if n:
             self.take_load()
-            self._substeps(n, self.substep_s)
-            self._heat(n * self.substep_s)
+            dt = self.substep_s
+            if self.vel_dps == 0.0 and n > 1:  # perhaps at rest: nothing moves if one substep moves nothing
+                pos, vel = self.pos_deg, self.vel_dps
+                self._substeps(1, dt)
+                if not (_same(self.pos_deg, pos) and _same(self.vel_dps, vel)):
+                    self._substeps(n - 1, dt)
+                # else: a fixed point of the substep (its inputs are held over the advance), the other n - 1
+                # substeps would leave it, its acceleration and its load as they are, bit for bit
+            else:
+                self._substeps(n, dt)
+            self._heat(n * dt)
 
     def take_load(self) -> None:
         """The tendons' torque at the output now, and its slope, as shaft torque per shaft degree (held linear)."""

@@ -358,3 +358,28 @@ def test_plant_substep_loop_matches_one_substep_at_a_time_bit_for_bit(mode: str,
         for _ in range(n):
             slow.substep(dt)
         assert (fast.pos_deg, fast.vel_dps, fast.accel_dps2) == (slow.pos_deg, slow.vel_dps, slow.accel_dps2)
+
+
+@pytest.mark.parametrize("mode,value,vel", [("off", 0, 500.0), ("off", 0, -0.0), ("position", 12.0, 0.0), ("position", 0.0, 0.0),
+                                            ("position", -3.0, 200.0), ("speed", 0.0, 80.0)])
+def test_a_motor_coming_to_rest_moves_as_one_substep_at_a_time_bit_for_bit(mode: str, value: float, vel: float) -> None:
+    """Long enough to come to rest (and stay there: a plant at rest skips the substeps that would move nothing),
+    with and without the friction's deceleration; the sign of a zero included."""
+    import math
+
+    from sim_hal.ht_motor_plant import MotorPlant
+
+    for cfg in (MotorPlantConfig(), MotorPlantConfig(freewheel_decel_dps2=0.0)):
+        fast, slow = MotorPlant(cfg), MotorPlant(cfg)
+        for pl in (fast, slow):
+            pl.vel_dps = vel
+            pl.command(mode, value)
+        dt = fast.substep_s
+        for _ in range(400):
+            fast.advance(10 * dt)
+            for _ in range(10):
+                slow.substep(dt)
+            got, want = (fast.pos_deg, fast.vel_dps, fast.accel_dps2), (slow.pos_deg, slow.vel_dps, slow.accel_dps2)
+            assert got == want and [math.copysign(1.0, x) for x in got] == [math.copysign(1.0, x) for x in want]
+        if mode != "speed" and cfg.freewheel_decel_dps2 > 0:
+            assert fast.vel_dps == 0.0  # it did come to rest
