@@ -54,12 +54,14 @@ class HtMotorEmulator:
         self.plant = MotorPlant(self.params)
         self.output = output  # called with the true output angle (deg) after each step
         self._world: Any = None
+        self._push_angle: Callable[[float], None] | None = None  # world.tail.set_gamma2_deg, once the world has a tail
         self._last_ns: int | None = None
         self._replies: list[tuple[int, int, str, dict[str, Any] | None]] = []
         self._seq = 0
         self.answering = True
         self.acting = True
         self.extra_delay_ns = 0
+        self._latency_ns = round(self.params.latency_us * 1e3)
         self.counts = {"requests": 0, "replies": 0, "ignored": 0, "bad_frames": 0, "refused": 0, "bus_errors": 0}
         self.bus_down_since_ns: int | None = None  # the interface failed then and has not worked since
         # commands answered with the status layout (voltage first), the others with their own
@@ -141,10 +143,10 @@ class HtMotorEmulator:
         while self._replies and self._replies[0][0] <= now_ns:
             _, _, command, values = heapq.heappop(self._replies)
             self._send(command, values)
-        sink = self.output
+        sink = self.output or self._push_angle
         if sink is None and self._world is not None:
-            tail = getattr(self._world, "tail", None)
-            sink = getattr(tail, "set_gamma2_deg", None)
+            tail = getattr(self._world, "tail", None)  # built after the motor: looked up until it is there
+            sink = self._push_angle = getattr(tail, "set_gamma2_deg", None)
         if sink is not None:
             sink(self.plant.output_deg)
 
@@ -167,7 +169,7 @@ class HtMotorEmulator:
         self.counts["requests"] += 1
         fixed = self._act(d.command, d.values)
         if self.answering:
-            due = rx_ns + round(self.params.latency_us * 1e3) + self.extra_delay_ns
+            due = rx_ns + self._latency_ns + self.extra_delay_ns
             heapq.heappush(self._replies, (due, self._seq, d.command, fixed))
             self._seq += 1
 
