@@ -7,9 +7,11 @@ default comes from. Three kinds of source:
 * **literature**: a textbook value for a flat plate or a cylinder in water
   (Hoerner, *Fluid-Dynamic Drag*; thin-aerofoil theory; potential-flow added mass);
 * **estimate**: a plausible number for a part the seed does not describe;
-* **calibrated**: the one free number fitted to the seed's Fig. 10 headline
-  (2.8996 N at 1.5 Hz and 60 deg, rigid fluke, joint free), as
-  ``docs/thrust.md`` says how: the fluke's root chord (how much water it moves).
+* **calibrated**: the two free numbers fitted to the seed's Fig. 10 headline (rigid
+  fluke, joint free), as ``docs/thrust.md`` says how: the fluke's root chord (how much
+  water it moves) to the thrust maximum, 2.8996 N at 1.5 Hz and 60 deg, and the passive
+  joint's travel (where the fluke stops turning, so the attack angle it leaves) to the
+  pitch-moment maximum, 4.6113 N m at 3 Hz and 60 deg.
 """
 from __future__ import annotations
 
@@ -43,7 +45,7 @@ class FluidConfig:
     body_cd: float = field(default=1.1, metadata={"min": 0.0, "max": 3.0,
         "doc": "cross-flow drag coefficient of the peduncle's sections (Hoerner: an elliptic section broadside, 1.0-1.2)"})
     step_ms: float = field(default=1.0, metadata={"min": 0.05, "max": 5.0, "unit": "ms",
-        "doc": "longest integration step of the spine and the passive joint in the tank (the joint rings at ~1.5 Hz in water, the tail on"
+        "doc": "longest integration step of the spine and the passive joint in the tank (the joint rings at ~1.9 Hz in water, the tail on"
                " its tendons at ~3 Hz: 1 ms is 1/50 of a rad)"})
 
 
@@ -83,9 +85,11 @@ class FlukeConfig:
                " height_m x taper = 45 mm tall; the seed does not give it)"})
     joint_damping_nms: float = field(default=0.002, metadata={"min": 0.0, "max": 10.0, "unit": "N m s/rad",
         "doc": "friction of the joint (estimate; the water's damping is far larger and comes from the fluid model)"})
-    joint_limit_deg: float = field(default=80.0, metadata={"min": 1.0, "max": 89.0, "unit": "deg",
-        "doc": "the joint's travel: where the fluke's root, hinge_gap_m behind the axis, would meet the peduncle's end face, less its"
-               " thickness (estimate; the seed gives no travel, and the springs' stroke is not known)"})
+    joint_limit_deg: float = field(default=52.0, metadata={"min": 1.0, "max": 89.0, "unit": "deg",
+        "doc": "the joint's travel, where its stop is (calibrated: the travel whose mean |T_x| at 3 Hz and 60 deg comes nearest the seed's"
+               " Fig. 10 maximum, 4.6113 N m, seed 000 sec. IV.B; docs/thrust.md. The seed gives no travel: what bounds it is the springs'"
+               " stroke, a 44.3 g/mm coil spring of 12-17 mm stroke at spring_arm_m allowing 37-58 deg; the fluke's root meeting the"
+               " peduncle's end face, 80 deg, gave 2.81 N m there)"})
     n_span: int = field(default=6, metadata={"min": 1, "max": 64, "doc": "blade-element strips over half the span (the planform is symmetric)"})
     n_chord: int = field(default=4, metadata={"min": 1, "max": 32, "doc": "elements along each strip's chord"})
 
