@@ -35,7 +35,8 @@ seconds a swing lasts at three times the continuous current (the usual peak
 rating). Its torque constant at 400 rpm no-load from 24 V is 0.57 N m/A, so
 3 N m is 5.2 A: within the 7.65 A the status reply can carry.
 Current: idle + a part proportional to acceleration and to speed + the load's
-torque over the torque constant; temperature: first order towards ambient +
+torque over the torque constant, at most the stall torque's (a heavier load
+back-drives the motor at its current limit); temperature: first order towards ambient +
 heating x current^2; over-temperature trips fault 3.
 """
 from __future__ import annotations
@@ -122,7 +123,9 @@ class MotorPlant:
             return p.idle_current_a
         return (p.idle_current_a + p.peak_current_a * abs(self.accel_dps2) / p.max_accel_dps2
                 + 0.5 * abs(self.vel_dps) / (p.max_speed_rpm * 6.0)
-                + abs(self.load_torque_nm) / p.gear_ratio / self._kt_nm_per_a)
+                # the load's share: the shaft torque the motor gives against it, at most its current limit (a
+                # heavier load back-drives the motor, it does not draw more current)
+                + min(abs(self.load_torque_nm) / p.gear_ratio, p.peak_torque_nm) / self._kt_nm_per_a)
 
     # ---- commands ----------------------------------------------------------------
     def command(self, mode: str, value: float = 0.0) -> bool:

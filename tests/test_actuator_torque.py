@@ -36,6 +36,30 @@ def test_the_motor_slows_along_its_torque_speed_line_and_a_load_past_stall_drive
     assert _motor_speed_rpm(_constant(-0.5 * cfg.peak_torque_nm)) == pytest.approx(cfg.max_speed_rpm)  # a helping load: the loop's cap
 
 
+def _load_current_a(load_x_stall: float) -> float:
+    """The share of the motor's current its load draws, after 0.3 s against a constant load (x the stall torque)."""
+    cfg = MotorPlantConfig()
+    m = MotorPlant(cfg)
+    m.load = _constant(load_x_stall * cfg.peak_torque_nm)
+    m.command("position", 3600.0)
+    for _ in range(300):
+        m.advance(0.001)
+    rest = (cfg.idle_current_a + cfg.peak_current_a * abs(m.accel_dps2) / cfg.max_accel_dps2
+            + 0.5 * abs(m.vel_dps) / (cfg.max_speed_rpm * 6.0))
+    return m.current_a - rest
+
+
+def test_a_load_past_stall_back_drives_the_motor_at_its_current_limit_not_beyond() -> None:
+    """The load's current is the torque the motor gives against it over the torque constant; a load heavier than the
+    stall torque back-drives the motor at its current limit (it drew the load's whole torque, and with stiff tendons
+    tripped the over-temperature fault in seconds)."""
+    limit = _load_current_a(1.0)
+    kt = MotorPlant(MotorPlantConfig())._kt_nm_per_a
+    assert limit == pytest.approx(MotorPlantConfig().peak_torque_nm / kt)
+    assert _load_current_a(0.5) == pytest.approx(0.5 * limit)
+    assert _load_current_a(1.25) == pytest.approx(limit) and _load_current_a(3.0) == pytest.approx(limit)
+
+
 def test_the_motor_with_a_zero_load_moves_bit_for_bit_as_without_one() -> None:
     a, b = MotorPlant(MotorPlantConfig()), MotorPlant(MotorPlantConfig())
     b.load = _constant(0.0)
