@@ -12,8 +12,11 @@ clock (``time.thread_time_ns``): the difference from one tick to the next is eve
 the tick thread did (the simulated devices, the tasks, the recorder's hooks); the writer
 thread's encoding and writing are on another thread's clock and are reported apart
 (process CPU minus the tick thread's, per tick). The figure is the median over task-table
-cycles (10 ms) of the mean per tick, as in ``tickcpu``; "added" is a variant's figure
-minus ``off``'s in the same run. Normalised with the host speed (SPEC §8).
+cycles (10 ms) of the mean per tick, as in ``tickcpu``; "added" is the median over rounds of a
+variant's figure minus ``off``'s in the same round (the variants of a round run one after the
+other, so a change of the host's load between rounds cancels; the pooled difference, which it
+does not cancel, is ``added_pooled_us``, and the rounds' spread ``added_rounds_us``). Normalised
+with the host speed (SPEC §8).
 """
 from __future__ import annotations
 
@@ -120,8 +123,8 @@ def _one(variant: str, seconds: float, tmp: Path, k: int, progress: Progress | N
 
 def run(seconds: float, rounds: int, progress: Callable[[str, float], Progress | None] | None = None) -> dict[str, Any]:
     """Each variant for ``rounds`` x ``seconds`` of simulated time; the tick thread's CPU per tick and what it adds."""
-    acc: dict[str, dict[str, list[float]]] = {v: {"per_tick": [], "means": [], "other": [], "wall": [], "late": []}
-                                              for v in VARIANTS}
+    acc: dict[str, dict[str, list[float]]] = {v: {"per_tick": [], "means": [], "other": [], "wall": [], "late": [],
+                                                  "rounds": []} for v in VARIANTS}
     dropped = dict.fromkeys(VARIANTS, 0)
     skipped = dict.fromkeys(VARIANTS, 0)
     ticks = dict.fromkeys(VARIANTS, 0)
@@ -133,6 +136,7 @@ def run(seconds: float, rounds: int, progress: Callable[[str, float], Progress |
                 r = _one(v, seconds, Path(tmp), k, p)
                 acc[v]["per_tick"] += r["per_tick"]
                 acc[v]["means"] += r["means"]
+                acc[v]["rounds"].append(statistics.median(r["means"]) if r["means"] else float("nan"))
                 acc[v]["other"].append(r["other_threads_us_per_tick"])
                 acc[v]["wall"].append(r["wall_us_per_tick"])
                 dropped[v] += r["dropped"]
@@ -149,9 +153,12 @@ def run(seconds: float, rounds: int, progress: Callable[[str, float], Progress |
         base_tick = statistics.median(ref["per_tick"]) if ref["per_tick"] else None
         cycle = statistics.median(a["means"]) if a["means"] else None
         tick_p50 = statistics.median(a["per_tick"]) if a["per_tick"] else None
+        paired = [x - y for x, y in zip(a["rounds"], ref["rounds"])]
         out["variants"][v] = {
             "tick_thread_us": round(cycle, 2) if cycle is not None else None,
-            "added_us": round(cycle - base, 2) if cycle is not None and base is not None else None,
+            "added_us": round(statistics.median(paired), 2) if paired else None,
+            "added_rounds_us": [round(x, 2) for x in paired],
+            "added_pooled_us": round(cycle - base, 2) if cycle is not None and base is not None else None,
             "per_tick": summarize(a["per_tick"]),
             "added_per_tick_p50_us": round(tick_p50 - base_tick, 2) if tick_p50 is not None and base_tick is not None else None,
             "other_threads_us_per_tick": round(statistics.median(a["other"]), 2),
@@ -161,7 +168,7 @@ def run(seconds: float, rounds: int, progress: Callable[[str, float], Progress |
             "tick_late_us_p99_max": max(a["late"]) if a["late"] else None,
         }
     out["definition"] = ("tick thread CPU per 1 ms tick (devices + tasks + hooks), mean over each 10 ms task-table "
-                         "cycle, median over cycles; added = the variant minus 'off' (rt_*: minus 'rt_off', the tick "
-                         "from the clock's return to its last hook); the writer thread and the Foxglove server's "
-                         "threads are in other_threads_us_per_tick")
+                         "cycle, median over cycles; added = the median over rounds of the variant minus 'off' in the "
+                         "same round (rt_*: minus 'rt_off', the tick from the clock's return to its last hook); the "
+                         "writer thread and the Foxglove server's threads are in other_threads_us_per_tick")
     return out

@@ -40,7 +40,7 @@ class Plan:
 
 
 QUICK = Plan(True, {1000: 2.0, 500: 1.0}, 2, 3.0, 4.0, 3, 10.0, 3.0, 1.0, 2)
-FULL = Plan(False, {1000: 10.0, 500: 6.0}, 4, 10.0, 15.0, 3, 30.0, 5.0, 3.0, 3)
+FULL = Plan(False, {1000: 10.0, 500: 6.0}, 4, 10.0, 15.0, 3, 30.0, 5.0, 2.0, 5)
 LOOP_VARIANTS = ("trivial", "trivial_nospin", "dolphin")
 
 
