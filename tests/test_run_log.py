@@ -365,3 +365,20 @@ def _replies_follow_requests(frames: list[can.Message]) -> None:
             asked[f.arbitration_id] -= 1
         else:
             asked[f.arbitration_id] += 1
+
+
+def test_a_recording_that_fails_to_start_leaves_no_writer_and_the_collector_as_it_was(tmp_path, monkeypatch):
+    import gc
+    import threading
+
+    from tools.runlog import attach
+
+    def broken(*a, **k):
+        raise RuntimeError("a bug in the sink")
+
+    monkeypatch.setattr(attach, "McapSink", broken)
+    before = gc.isenabled()
+    with pytest.raises(RuntimeError, match="a bug in the sink"):
+        open_session(load_config(None, profile="dolphin"), hal="sim", realtime=False, log_dir=tmp_path / "log")
+    assert gc.isenabled() == before
+    assert not [t for t in threading.enumerate() if t.name == "runlog-writer"]

@@ -97,6 +97,11 @@ class RunRecording:
             _remove_made(root, existed)
             raise RunLogError(f"--log {root}: the run log cannot be written ({exc.strerror or exc}); free some space "
                               "or give a directory on another disk") from exc
+        except BaseException:  # anything else (a bug, a stop signal): nothing left running, the cables as they were
+            self.handoff.close()  # its thread, and the garbage collector as it was
+            for part in [*taps, *can_sources]:
+                part.close()
+            raise
         self.handoff.consumers.append(self.sink)
         self._hook()
         self._closed = False
