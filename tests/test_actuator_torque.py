@@ -54,8 +54,7 @@ def test_a_load_past_stall_back_drives_the_motor_at_its_current_limit_not_beyond
     stall torque back-drives the motor at its current limit (it drew the load's whole torque, and with stiff tendons
     tripped the over-temperature fault in seconds)."""
     limit = _load_current_a(1.0)
-    kt = MotorPlant(MotorPlantConfig())._kt_nm_per_a
-    assert limit == pytest.approx(MotorPlantConfig().peak_torque_nm / kt)
+    assert limit == pytest.approx(5.24, rel=0.01)  # 3 N m at 0.573 N m/A (400 rpm no-load from 24 V): the plant's doc
     assert _load_current_a(0.5) == pytest.approx(0.5 * limit)
     assert _load_current_a(1.25) == pytest.approx(limit) and _load_current_a(3.0) == pytest.approx(limit)
 
