@@ -20,10 +20,10 @@ skipped 15 % of the ticks when the writer worked in bursts). So it is paced (:cl
 it writes one message at a time, yielding the lock between messages, and starts one only
 when it expects to finish it (its recent times) before the next tick's deadline less a
 guard: it works in the idle part of each period and leaves the lock free when the next tick
-comes. The tick does not wake it for every record: a wake-up is a thread switch, and one
-per tick while the tick still holds the lock cost the tick more than the hand-off itself
-(real time here: +35 us a tick, and the writer spent 235 us of CPU a tick waking and
-yielding, 70 without). The tick rings only once :data:`BATCH` records wait; a writer whose
+comes. The tick does not wake it for every record: a wake-up is a thread switch (on the
+design before this one, with the writer's MCAP work switched off, real time here: a ring per
+record added 33 and 53 us to the tick where no ring added 20 and 16, and the writer spent
+55 us of CPU a tick where it spent 18-20). The tick rings only once :data:`BATCH` records wait; a writer whose
 work was cut short by a deadline sleeps until just after the next tick has ended (the
 ticks' recent lengths) and goes on. In lockstep (no deadlines) it works as fast as it can.
 
