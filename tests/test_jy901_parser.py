@@ -150,3 +150,25 @@ def test_random_garbage_between_frames_every_frame_is_recovered(items, chunks):
     it = iter(whole)
     assert all(any(x == f for x in it) for f in want), (data.hex(), whole)
     assert parse_all(data, chunks)[0] == whole
+
+
+def test_frame_counts_by_type_are_exact_over_a_long_stream_of_known_and_unknown_types():
+    # the counts are kept lazily and folded in batches: across many batches, in odd chunks, every type counts,
+    # an unknown type byte included (a line that garbles the type), and frames() agrees with the table
+    rng = random.Random(7)
+    types = [*KNOWN, 0x20, 0x7F]
+    sent = [rng.choice(types) for _ in range(20_000)]
+    data = b"".join(frame(t, bytes(rng.randrange(256) for _ in range(8))) for t in sent)
+    parser = Jy901Parser()
+    i = 0
+    while i < len(data):
+        n = rng.randrange(1, 400)
+        parser.feed(data[i:i + n])
+        i += n
+    parser.flush()
+    want: dict[int, int] = {}
+    for t in sent:
+        want[t] = want.get(t, 0) + 1
+    assert parser.frames_by_type() == dict(sorted(want.items()))
+    assert parser.frames == len(sent)
+    assert parser.counters()["unknown_types"] == want[0x20] + want[0x7F]

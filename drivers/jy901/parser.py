@@ -57,6 +57,12 @@ _KNOWN_LUT[sorted(_KNOWN)] = True
 _WINDOW = 2048  # out of sync, a stretch this long with at least _DENSE 0x55s is tested in one go
 _DENSE = 32  # (below it, bytes.find and a test per 0x55 is cheaper)
 _MISSES = 8  # ... once this many candidates in a row were rejected (a resync after ordinary garbage takes fewer)
+# the frame-type counts are kept lazily (the hot loop only keeps each block's type bytes) and folded in this
+# often: a fold's cost grows with what waits, and it lands inside one IMU task run (4,096 blocks took 0.5-0.9 ms
+# here, a real-time task budget over, every ~10 s); 256 blocks keep each fold to a few microseconds
+_FOLD_BLOCKS = 256
+_KNOWN_ORDER = tuple(sorted(_KNOWN))
+_KNOWN_BYTES = bytes(_KNOWN_ORDER)
 
 
 def _sums_ok(block: bytes, m: int) -> bool:
@@ -318,7 +324,7 @@ class Jy901Parser:
         """Typed samples of an aligned block of good frames (the hot loop)."""
         types = self._pending_types
         types.append(block[1::11])
-        if len(types) >= 4096:
+        if len(types) >= _FOLD_BLOCKS:
             self._fold_types()
         app = out.append
         new = tuple.__new__
@@ -345,5 +351,13 @@ class Jy901Parser:
 
     def _fold_types(self) -> None:
         if self._pending_types:
-            self._types.update(b"".join(self._pending_types))
+            data = b"".join(self._pending_types)
             self._pending_types.clear()
+            counts = self._types
+            for t in _KNOWN_ORDER:  # bytes.count runs in C: a Counter over the bytes took ~40 ns a byte
+                n = data.count(t)
+                if n:
+                    counts[t] += n
+            rest = data.translate(None, _KNOWN_BYTES)  # unknown types: rare (a line that garbles the type byte)
+            if rest:
+                counts.update(rest)
