@@ -17,10 +17,15 @@ reported the same way; the firmware keeps running.
 In real time the writer must not hold the interpreter's lock when a tick is due (Python
 threads share one; a thread that wants it back waits up to the switch interval, 5 ms, which
 skipped 15 % of the ticks when the writer worked in bursts). So it is paced (:class:`Pace`):
-it writes one message at a time, yielding the lock between messages, and starts one only
-when it expects to finish it (its recent times) before the next tick's deadline less a
-guard: it works in the idle part of each period and leaves the lock free when the next tick
-comes. The tick does not wake it for every record: a wake-up is a thread switch (on the
+it writes one message at a time, and starts one only when it expects to finish it (its recent
+times) before the next tick's deadline less a guard; otherwise it sleeps: it works in the idle
+part of each period and leaves the lock free when the next tick comes (the clock wakes the
+tick for its final spin before the guard, and gets the lock when the writer goes to sleep).
+It does not hand the lock over between messages (``time.sleep(0)``): a tick that took it then
+left the writer waiting for it, and the interpreter's forced switch took it back from the tick
+half a millisecond later, in the middle of its tasks (quick `caudal bench --only recorder`,
+three alternated pairs under load: the writer's CPU 197-210 us a tick against 249-255, the
+real-time figure 22/42/31 us added against 31/41/47). The tick does not wake it for every record: a wake-up is a thread switch (on the
 design before this one, with the writer's MCAP work switched off, real time here: a ring per
 record added 33 and 53 us to the tick where no ring added 20 and 16, and the writer spent
 55 us of CPU a tick where it spent 18-20). The tick rings only once :data:`BATCH` records wait; a writer whose
@@ -269,7 +274,6 @@ class Handoff:
                 self._room.set()
             t0 = 0
             if pace is not None:
-                time.sleep(0)  # let a tick that is due have the lock between steps
                 t0 = time.monotonic_ns()
                 if t0 + self._est_ns > self._last_t + pace.tick_ns - pace.guard_ns:
                     self._est_ns = self._est_ns * 7 // 8  # one slow step (the first, making channels) must not stop it
