@@ -63,6 +63,31 @@ def test_malformed_ranges_name_the_option_and_the_form(caudal: list[str], opt: s
     assert "Traceback" not in r.stderr
 
 
+@pytest.mark.parametrize("given, missing", [((), "--joint"), (("--joint", "free"), "--fluke")])
+def test_the_real_rig_needs_its_build_stated(caudal: list[str], tmp_path: Path, given: tuple[str, ...],
+                                             missing: str) -> None:
+    """On the real rig the joint and the fluke are how it is built: no default labels points with a guess."""
+    cfg = tmp_path / "rig.toml"
+    cfg.write_text("[rig]\nenabled = true\n")
+    r = sweep(caudal, "--hal", "linux", "--config", str(cfg), *given, "--out", str(tmp_path / "o"), *QUICK, timeout=60)
+    assert r.returncode == 2 and f"--hal linux needs {missing}" in r.stderr and "as the rig is built" in r.stderr
+    assert not (tmp_path / "o" / "points.jsonl").exists() and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("opt, values", [("--joint", "free,locked"), ("--fluke", "rigid,flexible")])
+def test_the_real_rig_runs_one_build_at_a_time(caudal: list[str], tmp_path: Path, opt: str, values: str) -> None:
+    cfg = tmp_path / "rig.toml"
+    cfg.write_text("[rig]\nenabled = true\n")
+    both = {"--joint": "free", "--fluke": "rigid"}
+    both[opt] = values
+    r = sweep(caudal, "--hal", "linux", "--config", str(cfg), *[x for kv in both.items() for x in kv],
+              "--out", str(tmp_path / "o"), "--json", *QUICK, timeout=60)
+    assert r.returncode == 2
+    err = json.loads(r.stdout)
+    assert err["error"] == "usage" and "rebuild the rig" in err["message"] and "same --out DIR" in err["message"]
+    assert not (tmp_path / "o" / "points.jsonl").exists()
+
+
 def test_a_stale_ft_stream_fails_the_point_not_averaged(caudal: list[str], tmp_path: Path) -> None:
     r = sweep(caudal, "--freq-hz", "1", "--amp-deg", "30", "--fault", "ft-silent@1.5+0.3", "--out", str(tmp_path / "o"),
               "--json", "--settle-cycles", "0.2", "--cycles", "1", "--rest-s", "0.2", "--no-plots", "--no-progress")

@@ -15,8 +15,9 @@ from tools.campaign import CampaignError
 from tools.sweep import outputs
 from tools.sweep.grid import GridError, check_grid, grid, parse_choices, parse_range
 from tools.sweep.point import Plan, Point
-from tools.sweep.run import base_table, local_backend, sweep_real, sweep_sim
-from tools.exits import CommandError, Exit
+from firmware_py.stop_signals import signal_number
+from tools.sweep.run import base_table, local_backend, stored_points, sweep_real, sweep_sim
+from tools.exits import CommandError, Exit, for_signal
 from tools.argtypes import number, output_dir_path
 
 log = logging.getLogger(__name__)
@@ -36,7 +37,12 @@ pool (--workers), or a Dask cluster (--scheduler tcp://HOST:8786, started with
 'dask scheduler' and 'dask worker tcp://HOST:8786'). On the real rig (--hal linux
 --config FILE) the points run one after another, from rest, with --rest-s between
 them and the firmware's safety chain armed (a fault that asks for a safe stop, or
-Ctrl-C, ends the sweep safely; the points measured are kept).
+Ctrl-C, ends the sweep safely; the points measured are kept). There the joint
+(free or locked) and the fluke (rigid or flexible) are how the rig is built, not
+settings: --joint and --fluke are required and take one value each, the rig's. For
+the other condition, rebuild the rig and run the same command with the other value
+into the same --out DIR: the points of both go into that DIR's one grid (its CSV,
+JSON and figures).
 
 Everything goes into --out DIR: points.jsonl (each point as it finishes: run the same
 command again to resume, finished points are not run again), sweep.csv, sweep.json,
@@ -49,7 +55,10 @@ examples:
   caudal sweep --freq-hz 0.5:3:0.5 --amp-deg 10:60:10 --joint free,locked --json > sweep.json
   dask scheduler & dask worker tcp://127.0.0.1:8786 &
   caudal sweep --scheduler tcp://127.0.0.1:8786 --out runs/dask
-  caudal sweep --hal linux --config rig.toml --rest-s 5 --out runs/tank   the real rig, point by point
+  caudal sweep --hal linux --config rig.toml --joint free --fluke rigid --rest-s 5 --out runs/tank
+                                                       the real rig, point by point, as it is built
+  caudal sweep --hal linux --config rig.toml --joint locked --fluke rigid --rest-s 5 --out runs/tank
+                                                       ... the joint locked by hand: both in runs/tank
 ranges: START:STOP:STEP (both ends included), A,B,C, or one number."""
 
 JOINTS = ("free", "locked")
@@ -64,10 +73,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="swing amplitudes, the bend theta (default 10:60:10)")
     g.add_argument("--dir-deg", type=parse_range, default=(90.0,), metavar="RANGE",
                    help="swing directions: 90 = pitch, the seed's (default), 0 = yaw")
-    g.add_argument("--joint", type=parse_choices(JOINTS), default=("free",), metavar="LIST",
-                   help="passive joint free and/or locked (default free)")
-    g.add_argument("--fluke", type=parse_choices(FLUKES), default=("rigid",), metavar="LIST",
-                   help="fluke rigid and/or flexible (default rigid)")
+    g.add_argument("--joint", type=parse_choices(JOINTS), default=None, metavar="LIST",
+                   help="passive joint free and/or locked (default free; with --hal linux required, one value: "
+                        "how the rig is built)")
+    g.add_argument("--fluke", type=parse_choices(FLUKES), default=None, metavar="LIST",
+                   help="fluke rigid and/or flexible (default rigid; with --hal linux required, one value: "
+                        "the fluke mounted)")
     m = p.add_argument_group("measuring")
     m.add_argument("--settle-cycles", type=number(0.0, 100.0), default=2.0, help="cycles before measuring (default 2)")
     m.add_argument("--cycles", type=number(0.0, 100.0, lo_open=True), default=3.0, help="cycles measured (default 3)")
@@ -118,6 +129,24 @@ def _trace_key(text: str | None, points: list[Point]) -> tuple[str, ...]:
     return tuple(p.key for p in hits)
 
 
+def _conditions(args: argparse.Namespace) -> None:
+    """--joint and --fluke: on the simulated rig settings (default free, rigid); on the real rig how it is built,
+    which the software cannot change or know: the operator states it, one value each."""
+    if args.hal != "linux":
+        args.joint = args.joint or JOINTS[:1]
+        args.fluke = args.fluke or FLUKES[:1]
+        return
+    for opt, values, choices, what in (("--joint", args.joint, JOINTS, "the passive joint"),
+                                       ("--fluke", args.fluke, FLUKES, "the fluke")):
+        if values is None:
+            _fail(f"--hal linux needs {opt} {'|'.join(choices)}: {what} as the rig is built now (the software cannot "
+                  "tell, and every point is labelled with it)")
+        if len(values) > 1:
+            _fail(f"{opt} {','.join(values)}: on the real rig {what} is how the rig is built, one at a time; run "
+                  f"with {opt} {values[0]}, then rebuild the rig and run the same command with {opt} {values[1]} "
+                  "into the same --out DIR (its points then join the first run's in one grid)")
+
+
 def main(args: argparse.Namespace) -> int:
     for name in ("settle_cycles", "rest_s"):
         if getattr(args, name) < 0:
@@ -131,6 +160,7 @@ def main(args: argparse.Namespace) -> int:
                      "the servo, the IMUs) and [rig] enabled = true")
     if args.hal == "linux" and (args.scheduler or args.fault):
         return _fail("the real rig runs its points one after another on this machine: leave out --scheduler and --fault")
+    _conditions(args)
     try:
         cfg = load_config(args.config, profile="dolphin")
         for spec in args.fault:
@@ -152,9 +182,16 @@ def main(args: argparse.Namespace) -> int:
                            "pip install 'caudal[plot]', or run with --no-plots (the CSV and JSON need nothing more)",
                            Exit.USAGE)
     progress = not args.no_progress and sys.stderr.isatty()
+    stop: dict[str, Any] | None = None
     try:
         if args.hal == "linux":
-            outcome, engine, workers = _real(cfg, points, plan, args.out, progress)
+            outcome, stop = _real(cfg, points, plan, args.out, progress)
+            engine, workers = "rig", 1
+            # the other conditions measured into this DIR before (the rig rebuilt between runs): one grid
+            for p, r in stored_points(args.out):
+                if p.key not in outcome.results:
+                    points.append(p)
+                    outcome.results[p.key] = r
         else:
             outcome, engine, workers = _sim(cfg, points, plan, args, progress)
     except CampaignError as exc:
@@ -162,6 +199,8 @@ def main(args: argparse.Namespace) -> int:
     except (HalError, ConfigError, OSError) as exc:
         return _fail(str(exc), 1)
     summary = _summary(points, outcome, engine, workers, args)
+    if stop is not None:
+        summary["stop"] = stop
     outputs.write_json(args.out / "sweep.json", summary)
     outputs.write_csv(args.out / "sweep.csv", summary["points"])
     if not args.no_plots:
@@ -171,7 +210,20 @@ def main(args: argparse.Namespace) -> int:
         sys.stdout.write("\n")
     else:
         _print(summary)
-    return 0 if not summary["failed"] and not outcome.errors else 1
+    return _exit_code(summary, stop)
+
+
+def _exit_code(summary: dict[str, Any], stop: dict[str, Any] | None) -> int:
+    """tools.exits: on the real rig an unconfirmed safe stop (5), a signal (128 + n) or a fault's safe stop (4) first;
+    then 1 when a point failed or was not run, else 0."""
+    if stop is not None:
+        if stop.get("all_safe") is False:
+            return Exit.UNSAFE
+        if stop.get("signal"):
+            return for_signal(signal_number(stop["signal"]) or 0)
+        if stop.get("fault"):
+            return Exit.FAULT_STOP
+    return Exit.OK if not summary["failed"] and not summary["errors"] and not summary["not_run"] else Exit.FAILED
 
 
 def _sim(cfg: Any, points: list[Point], plan: Plan, args: argparse.Namespace, progress: bool) -> tuple[Any, str, int]:
@@ -188,7 +240,9 @@ def _sim(cfg: Any, points: list[Point], plan: Plan, args: argparse.Namespace, pr
     return outcome, backend.name, backend.workers
 
 
-def _real(cfg: Any, points: list[Point], plan: Plan, out: Path, progress: bool) -> tuple[Any, str, int]:
+def _real(cfg: Any, points: list[Point], plan: Plan, out: Path, progress: bool) -> tuple[Any, dict[str, Any]]:
+    """The points on the real rig, and how its session ended: the safe stop's reason and whether every actuator
+    confirmed safe, and the signal or the fault that asked for it (None: the sweep ran to its end)."""
     if not cfg.rig.enabled:
         raise ConfigError("rig.enabled", False, "true: the sweep reads the rig's F/T sensor")
     from tools.runner import open_session
@@ -200,12 +254,14 @@ def _real(cfg: Any, points: list[Point], plan: Plan, out: Path, progress: bool) 
             try:
                 outcome = sweep_real(session, points, plan, out, progress, lambda: fw.stop_signal is not None)
             finally:
-                reason = fw.stop_signal or (fw.supervisor.stop_request.reason if fw.supervisor.stop_request
-                                            else "sweep done")
-                fw.safe_stop(reason)
+                req = fw.supervisor.stop_request
+                reason = fw.stop_signal or (req.reason if req else "sweep done")
+                result = fw.safe_stop(reason)
     finally:
         session.close()
-    return outcome, "rig", 1
+    stop = {"reason": reason, "all_safe": bool(result.get("all_safe")), "signal": fw.stop_signal,
+            "fault": None if fw.stop_signal or req is None else req.reason}
+    return outcome, stop
 
 
 def _summary(points: list[Point], outcome: Any, engine: str, workers: int, args: argparse.Namespace) -> dict[str, Any]:
@@ -216,7 +272,8 @@ def _summary(points: list[Point], outcome: Any, engine: str, workers: int, args:
             "ran": outcome.ran, "resumed": outcome.skipped, "failed": failed, "not_run": missing,
             "errors": outcome.errors, "out": str(args.out), "hal": args.hal,
             "grid": {"freq_hz": list(args.freq_hz), "amp_deg": list(args.amp_deg), "dir_deg": list(args.dir_deg),
-                     "joint": list(args.joint), "fluke": list(args.fluke), "settle_cycles": args.settle_cycles,
+                     "joint": sorted({p.joint for p in points}), "fluke": sorted({p.fluke for p in points}),
+                     "settle_cycles": args.settle_cycles,
                      "cycles": args.cycles, "seed": args.seed}}
 
 
@@ -259,5 +316,11 @@ def _print(s: dict[str, Any]) -> None:
               f"{r.get('amp_achieved_deg') or 0:>6.1f}")
     for k, e in s["errors"].items():
         print(f"  {k}: error: {e}")
+    if s["not_run"]:
+        print(f"  not run: {', '.join(s['not_run'])} (run the same command again to measure them)")
+    if "stop" in s:
+        st = s["stop"]
+        print(f"  the rig stopped: {st['reason']}; " + ("every actuator safe" if st["all_safe"] else
+                                                       "an actuator is NOT confirmed safe: check the rig"))
     for f in s.get("figures", []):
         print(f"  figure {f}")

@@ -33,6 +33,10 @@ class ResultStore:
     def get(self, key: str) -> dict[str, Any] | None:
         return self._results.get(key)
 
+    def items(self) -> list[tuple[str, dict[str, Any]]]:
+        """Every stored (key, result), in the order first stored."""
+        return list(self._results.items())
+
     def __len__(self) -> int:
         return len(self._results)
 

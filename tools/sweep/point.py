@@ -16,7 +16,9 @@ and the result as plain JSON values (bit for bit the same wherever it runs).
 from __future__ import annotations
 
 import copy
+import math
 import zlib
+from collections import deque
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -24,6 +26,22 @@ from firmware_py.profiles.dolphin import DolphinParts
 from firmware_py.config import parse_config
 from firmware_py.models.cpg import CpgCommand
 from tools.sweep.metrics import PointSamples, summarize
+
+
+#: the tail is still when its bend moves less than this (peak to peak, deg) over a whole rest: well above a JY901's
+#: noise (~0.1 deg), well under the few degrees a ringing spine or joint shows
+STILL_DEG = 0.5
+#: how long past the rest it may take the tail to come still before the point fails (s)
+STILL_TIMEOUT_S = 10.0
+
+
+#: a point measured while the firmware skipped more than this share of its ticks, or more than this share of a
+#: cycle at once (real time on a busy host), is failed, not averaged: the control stalled (the drive held, the tail
+#: off its swing) and the samples of the stall are missing. A stall biases the mean where many short skips do not:
+#: across processes in a one-CPU guest, 15 % of the ticks skipped in short runs left the mean thrust within 1 % of
+#: lockstep's, runs with long stalls were off by up to twice the thrust
+MAX_SKIPPED_FRACTION = 0.25
+MAX_STALL_CYCLES = 0.05
 
 
 class PointError(Exception):
@@ -51,6 +69,7 @@ class Plan:
     settle_cycles: float = 2.0
     measure_cycles: float = 3.0
     rest_s: float = 0.5          # still, before the zero (and, on the real rig, between points)
+    until_still: bool = False    # the rest lasts until the tail is still (the real rig), not only rest_s
     base_seed: int = 1
     trace: tuple[str, ...] = field(default=())  # point keys whose time series are kept
 
@@ -85,6 +104,47 @@ def _run_until(fw: Any, done: Any, limit_s: float, what: str) -> None:
         sch.step()
 
 
+def _rest_until_still(fw: Any, ramp_s: float, rest_s: float) -> None:
+    """Bring the tail to rest: the CPG's ramp down (at most ``ramp_s``), then until the peduncle's bend and the
+    fluke's angle (the two IMUs' ``tail.pose``) have each moved less than :data:`STILL_DEG` over the last ``rest_s``
+    (the spine, the passive joint and the water ring on after the drive stops: a zero taken then would offset the
+    whole point)."""
+    sch = fw.scheduler
+
+    def ramped() -> bool:
+        out = fw.topics.value("cpg.output")
+        return out is None or not out.in_transition
+
+    _run_until(fw, ramped, ramp_s + 1.0, "ramping the swing down")
+    window = max(1, round(rest_s * sch.base_tick_hz))
+    bends: deque[float] = deque(maxlen=window)
+    flukes: deque[float] = deque(maxlen=window)
+    moved = [math.inf]
+
+    def still() -> bool:
+        pose = fw.topics.value("tail.pose")
+        if pose is None or not pose.valid or pose.theta_signed_deg is None or pose.beta_deg is None:
+            bends.clear()
+            flukes.clear()
+        else:
+            bends.append(pose.theta_signed_deg)
+            flukes.append(pose.beta_deg)
+        if len(bends) < window:
+            return False
+        moved[0] = max(max(bends) - min(bends), max(flukes) - min(flukes))
+        return moved[0] < STILL_DEG
+
+    try:
+        _run_until(fw, still, rest_s + STILL_TIMEOUT_S, "waiting for the tail to come to rest")
+    except PointError as exc:
+        if "timed out" not in str(exc):
+            raise
+        raise PointError(f"the tail did not come to rest within {rest_s + STILL_TIMEOUT_S:g} s of the swing's end "
+                         f"(the peduncle's bend or the fluke moved {moved[0]:.1f} deg over the last {rest_s:g} s, allowed "
+                         f"{STILL_DEG:g}; none valid: check the IMUs): the sensor is not zeroed on a moving tail; "
+                         "check the drive and the IMUs, or give a longer --rest-s") from None
+
+
 def measure(session: Any, point: Point, plan: Plan, trace: bool = False) -> dict[str, Any]:
     fw = session.firmware
     parts = fw.parts
@@ -97,8 +157,11 @@ def measure(session: Any, point: Point, plan: Plan, trace: bool = False) -> dict
     cur = cpg.command
     cpg.set_command(CpgCommand(freq_hz=point.freq_hz, amp_deg=0.0, dir_deg=point.dir_deg, lag_deg=0.0,
                                bias1_deg=cur.bias1_deg, bias2_deg=cur.bias2_deg))
-    rest_end = sch.tick + round(plan.rest_s * sch.base_tick_hz)
-    _run_until(fw, lambda: sch.tick >= rest_end, plan.rest_s + 1.0, "resting")
+    if plan.until_still:  # the real rig: after the previous point's swing, or whatever moved it, until it is still
+        _rest_until_still(fw, fw.config.cpg.transition_cycles / min(cur.freq_hz, point.freq_hz), plan.rest_s)
+    else:  # a simulated point: a fresh plant at rest, the rest as it is
+        rest_end = sch.tick + round(plan.rest_s * sch.base_tick_hz)
+        _run_until(fw, lambda: sch.tick >= rest_end, plan.rest_s + 1.0, "resting")
     rig.bias()
 
     def zeroed() -> bool:
@@ -107,6 +170,7 @@ def measure(session: Any, point: Point, plan: Plan, trace: bool = False) -> dict
 
     _run_until(fw, zeroed, 5.0, "zeroing the F/T sensor (check rig.thrust and the two IMUs: 'caudal run' shows "
                "ft-stale or imu faults)")
+    at_zero = topics.value("tail.pose")
     cpg.set_command(CpgCommand(freq_hz=point.freq_hz, amp_deg=point.amp_deg, dir_deg=point.dir_deg, lag_deg=0.0,
                                bias1_deg=cur.bias1_deg, bias2_deg=cur.bias2_deg))
     settle_s = (plan.settle_cycles + fw.config.cpg.transition_cycles) / point.freq_hz
@@ -114,12 +178,19 @@ def measure(session: Any, point: Point, plan: Plan, trace: bool = False) -> dict
     _run_until(fw, lambda: sch.tick >= settle_end, settle_s + 1.0, "settling")
     samples = PointSamples(plane_deg=point.dir_deg)
     faults0 = len(fw.supervisor.faults)
-    n = round(plan.measure_cycles / point.freq_hz * sch.base_tick_hz)
-    for _ in range(n):
+    # the measured cycles in the firmware's ticks, not in steps: on the real rig a busy host makes the scheduler skip
+    # ticks, and a count of steps would then average over more than the whole cycles asked (a biased mean)
+    ticks = round(plan.measure_cycles / point.freq_hz * sch.base_tick_hz)
+    end = sch.tick + ticks
+    skipped0 = sch.skipped_ticks
+    stall = 0  # the most ticks skipped at once
+    while sch.tick < end:
         if fw.should_stop():
             req = fw.supervisor.stop_request
             raise PointError(f"the firmware stopped while measuring: {req.reason if req else fw.stop_signal}")
+        before = sch.tick
         sch.step()
+        stall = max(stall, sch.tick - before - 1)
         samples.add(sch.sim_time_s, topics.value("rig.thrust"), topics.value("rig.pitch_moment"),
                     topics.value("tail.pose"))
     new_faults = [f.name for f in fw.supervisor.faults[faults0:]]
@@ -128,6 +199,12 @@ def measure(session: Any, point: Point, plan: Plan, trace: bool = False) -> dict
     why = []
     if samples.invalid:
         why.append(f"{samples.invalid} of {samples.count} F/T samples were invalid")
+    skipped = sch.skipped_ticks - skipped0
+    stall_ms = stall * 1e3 / sch.base_tick_hz
+    if skipped > MAX_SKIPPED_FRACTION * ticks or stall_ms > MAX_STALL_CYCLES * 1e3 / point.freq_hz:
+        why.append(f"the firmware skipped {skipped} of its {ticks} ticks while measuring, {stall_ms:.0f} ms at once "
+                   "(the host was too busy for its real time: the swing and the samples are not those asked; run "
+                   "the sweep again to measure the point again, on a quieter machine)")
     ft_faults = sorted({f for f in new_faults + active if f.startswith("ft-")})
     if ft_faults:
         why.append("F/T faults while measuring: " + ", ".join(ft_faults))
@@ -140,6 +217,10 @@ def measure(session: Any, point: Point, plan: Plan, trace: bool = False) -> dict
     cpg.set_command(CpgCommand(freq_hz=point.freq_hz, amp_deg=0.0, dir_deg=point.dir_deg, lag_deg=0.0,
                                bias1_deg=cur.bias1_deg, bias2_deg=cur.bias2_deg))
     result["sim_time_s"] = round(sch.sim_time_s, 6)
+    result["ticks_skipped"] = skipped  # real time only: ticks the measuring had no sample of
+    result["longest_stall_ms"] = round(stall_ms, 3)
+    # the peduncle's bend when the sensor was zeroed: ~0 when the tail was at rest (the zero is then the rig's)
+    result["zero_theta_deg"] = None if at_zero.theta_signed_deg is None else round(at_zero.theta_signed_deg, 3)
     return result
 
 

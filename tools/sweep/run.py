@@ -5,7 +5,7 @@ import os
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +74,7 @@ def sweep_real(session: Any, points: list[Point], plan: Plan, out: Path, progres
     for a safe stop (the firmware's own safety chain), or a signal, ends the sweep; what was measured is kept."""
     store = ResultStore(out)
     fw = session.firmware
+    plan = replace(plan, until_still=True)  # a real tail is zeroed only once it is still, whatever moved it
     todo = [p for p in points if not ((r := store.get(p.key)) is not None and is_done(r))]
     live = Live(len(points), len(points) - len(todo), progress)
     t0 = time.perf_counter()
@@ -100,6 +101,13 @@ def sweep_real(session: Any, points: list[Point], plan: Plan, out: Path, progres
         live.close()
     results = {p.key: r for p in points if (r := store.get(p.key)) is not None}
     return Outcome(results, ran, len(points) - len(todo), errors, time.perf_counter() - t0)
+
+
+def stored_points(out: Path) -> list[tuple[Point, Result]]:
+    """Every point stored in ``out`` with its result: this run's and those of earlier runs into it (on the real rig,
+    the other conditions, measured with the rig rebuilt)."""
+    names = ("freq_hz", "amp_deg", "dir_deg", "joint", "fluke")
+    return [(Point(*(r[n] for n in names)), r) for _, r in ResultStore(out).items() if all(n in r for n in names)]
 
 
 def local_backend(workers: int | None) -> LocalBackend:
