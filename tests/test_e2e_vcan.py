@@ -35,12 +35,10 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 import signal
 import socket
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import can
@@ -75,22 +73,6 @@ MOTOR_OFF = 0x50
 pytestmark = [pytest.mark.vcan, pytest.mark.live, pytest.mark.timeout(900), pytest.mark.skipif(not socketcan_up(CHANNEL), reason=(
     f"needs SocketCAN {CHANNEL}: sudo ip link add dev {CHANNEL} type vcan && sudo ip link set up {CHANNEL}, "
     "or run under .ci/vcan-vm.sh (a User-Mode Linux guest with vcan)"))]
-
-
-@pytest.fixture
-def run_dir(tmp_path: Path) -> Iterator[Path]:
-    """tmpfs when there is one (/dev/shm): in a UML guest /tmp is the host's, through hostfs."""
-    shm = Path("/dev/shm")
-    if not (shm.is_dir() and os.access(shm, os.W_OK)):
-        yield tmp_path
-        return
-    d = shm / f"caudal-e2e-{os.getpid()}"
-    shutil.rmtree(d, ignore_errors=True)
-    d.mkdir()
-    try:
-        yield d
-    finally:
-        shutil.rmtree(d, ignore_errors=True)
 
 
 def _firmware_prefix() -> list[str]:

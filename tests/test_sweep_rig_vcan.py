@@ -39,10 +39,8 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 import signal
 import subprocess
-from collections.abc import Iterator
 from pathlib import Path
 
 import can
@@ -75,22 +73,6 @@ base_tick_hz = 100.0
 spin_us = 0
 """ + "".join(f"[tasks.{t}]\nperiod_ms = 10\n" for t in ("cpg", "ik", "imu_peduncle", "imu_fluke", "attack", "motor",
                                                         "rig"))
-
-
-@pytest.fixture
-def run_dir(tmp_path: Path) -> Iterator[Path]:
-    """tmpfs when there is one (/dev/shm): in a UML guest /tmp is the host's, through hostfs."""
-    shm = Path("/dev/shm")
-    if not (shm.is_dir() and os.access(shm, os.W_OK)):
-        yield tmp_path
-        return
-    d = shm / f"caudal-sweep-rig-{os.getpid()}"
-    shutil.rmtree(d, ignore_errors=True)
-    d.mkdir()
-    try:
-        yield d
-    finally:
-        shutil.rmtree(d, ignore_errors=True)
 
 
 def _robot_config(path: Path, joint: str = "free") -> Path:
