@@ -37,7 +37,10 @@ pool (--workers), or a Dask cluster (--scheduler tcp://HOST:8786, started with
 'dask scheduler' and 'dask worker tcp://HOST:8786'). On the real rig (--hal linux
 --config FILE) the points run one after another, from rest, with --rest-s between
 them and the firmware's safety chain armed (a fault that asks for a safe stop, or
-Ctrl-C, ends the sweep safely; the points measured are kept). There the joint
+Ctrl-C, ends the sweep safely; the points measured are kept; exit 4, 5 or 128+n as
+'caudal --help' lists). Each zero waits for the tail still (both IMUs), and a point
+the firmware could not keep its real time on (ticks skipped, a stall) is failed and
+measured again on resume, not averaged. There the joint
 (free or locked) and the fluke (rigid or flexible) are how the rig is built, not
 settings: --joint and --fluke are required and take one value each, the rig's. For
 the other condition, rebuild the rig and run the same command with the other value
