@@ -13,20 +13,11 @@ import dataclasses
 import enum
 import json
 import math
+from collections.abc import Callable
+from operator import attrgetter
 from typing import Any
 
 import orjson
-
-_FIELDS: dict[type, tuple[str, ...]] = {}
-
-
-def _field_names(cls: type) -> tuple[str, ...]:
-    names = _FIELDS.get(cls)
-    if names is None:
-        names = tuple(f.name for f in dataclasses.fields(cls))
-        _FIELDS[cls] = names
-    return names
-
 
 _PLAIN = (int, bool, str, type(None))  # exact types: JSON as they are (an IntEnum is not one)
 
@@ -38,31 +29,98 @@ def _float(x: float) -> float | str:
     return "NaN" if x != x else ("Infinity" if x > 0 else "-Infinity")
 
 
+Encoder = Callable[[Any], Any]
+
+#: each type's encoder, made at its first value: what to do with a value depends only on its type (but for the
+#: last resorts, numpy's ``tolist`` and the ``repr``: :func:`_other`, asked again each time)
+_ENCODERS: dict[type, Encoder] = {}
+
+
 def encode_value(v: Any) -> Any:
     """A JSON-ready form of ``v`` (dataclass -> dict of its fields, tuple -> list...)."""
-    t = type(v)
+    enc = _ENCODERS.get(type(v))
+    if enc is None:
+        enc = _encoder_for(type(v))
+    return enc(v)
+
+
+def _encoder_for(t: type) -> Encoder:
+    """The encoder of a type's values, cached (the writer thread meets the same few types every tick)."""
+    enc: Encoder
     if t in _PLAIN:
-        return v
-    if t is float:
-        return _float(v)
-    names = _FIELDS.get(t)
-    if names is not None or (dataclasses.is_dataclass(v) and not isinstance(v, type)):
+        enc = _same
+    elif t is float:
+        enc = _float
+    elif dataclasses.is_dataclass(t):
+        enc = _dataclass_encoder(t)
+    elif issubclass(t, enum.Enum):
+        enc = _enum
+    elif issubclass(t, int):  # subclasses (bool has none): as the base type
+        enc = int
+    elif issubclass(t, float):  # numpy's float64 is a float
+        enc = _float_sub
+    elif issubclass(t, str):
+        enc = str
+    elif issubclass(t, (tuple, list)):
+        enc = _sequence
+    elif issubclass(t, dict):
+        enc = _mapping
+    elif issubclass(t, (bytes, bytearray, memoryview)):
+        enc = _hex
+    else:
+        return _other
+    _ENCODERS[t] = enc
+    return enc
+
+
+def _dataclass_encoder(t: type) -> Encoder:
+    names = tuple(f.name for f in dataclasses.fields(t))
+    if not names:
+        return lambda v: {}
+    get = attrgetter(*names)
+    if len(names) == 1:
+        return lambda v: {names[0]: encode_value(get(v))}
+
+    def enc(v: Any) -> dict[str, Any]:
         out = {}
-        for n in names or _field_names(t):
-            x = getattr(v, n)
-            out[n] = x if type(x) in _PLAIN else (_float(x) if type(x) is float else encode_value(x))
+        for n, x in zip(names, get(v)):  # the fields' values in one C call; floats and plain values inline
+            tx = type(x)
+            if tx is float:
+                out[n] = x if x - x == 0.0 else _float(x)
+            elif tx in _PLAIN:
+                out[n] = x
+            else:
+                out[n] = encode_value(x)
         return out
-    if isinstance(v, enum.Enum):
-        return encode_value(v.value)
-    for base in (bool, int, float, str):  # subclasses (numpy's float64 is a float): as the base type
-        if isinstance(v, base):
-            return _float(float(v)) if base is float else base(v)
-    if isinstance(v, (tuple, list)):
-        return [encode_value(x) for x in v]
-    if isinstance(v, dict):
-        return {str(k): encode_value(x) for k, x in v.items()}
-    if isinstance(v, (bytes, bytearray, memoryview)):
-        return bytes(v).hex()
+
+    return enc
+
+
+def _same(v: Any) -> Any:
+    return v
+
+
+def _enum(v: enum.Enum) -> Any:
+    return encode_value(v.value)
+
+
+def _float_sub(v: float) -> float | str:
+    return _float(float(v))
+
+
+def _sequence(v: tuple[Any, ...] | list[Any]) -> list[Any]:
+    return [x if type(x) is float and x - x == 0.0 else encode_value(x) for x in v]
+
+
+def _mapping(v: dict[Any, Any]) -> dict[str, Any]:
+    return {str(k): encode_value(x) for k, x in v.items()}
+
+
+def _hex(v: bytes | bytearray | memoryview) -> str:
+    return bytes(v).hex()
+
+
+def _other(v: Any) -> Any:
     if hasattr(v, "tolist"):  # numpy scalars and arrays
         return encode_value(v.tolist())
     # anything else: its repr (flagged, so a reader knows it is not a number)
@@ -74,10 +132,9 @@ def dumps(obj: Any) -> str:
     return json.dumps(obj, separators=(",", ":"), allow_nan=False)
 
 
-def dumps_bytes(obj: Any) -> bytes:
-    """The same JSON as :func:`dumps`, as UTF-8 bytes, by orjson (the writer thread's hot path: 5-10x faster;
-    floats in their shortest exact form, so they read back to the bit)."""
-    return orjson.dumps(obj)
+#: the same JSON as :func:`dumps`, as UTF-8 bytes, by orjson (the writer thread's hot path: 5-10x faster; floats in
+#: their shortest exact form, so they read back to the bit). orjson's own function: no Python call around it.
+dumps_bytes = orjson.dumps
 
 
 def canonical(obj: Any) -> str:

@@ -17,11 +17,11 @@ reported the same way; the firmware keeps running.
 In real time the writer must not hold the interpreter's lock when a tick is due (Python
 threads share one; a thread that wants it back waits up to the switch interval, 5 ms, which
 skipped 15 % of the ticks when the writer worked in bursts). So it is paced (:class:`Pace`):
-it writes one message at a time, and starts one only when it expects to finish it (its recent
-times) before the next tick's deadline less a guard; otherwise it sleeps: it works in the idle
-part of each period and leaves the lock free when the next tick comes (the clock wakes the
+it works one step at a time (a consumer's ``take`` yields between its steps: the run log's sink
+takes three a tick), and starts one only when it expects to finish it (its recent times)
+before the next tick's deadline less a guard; otherwise it sleeps: it works in the idle part of each period and leaves the lock free when the next tick comes (the clock wakes the
 tick for its final spin before the guard, and gets the lock when the writer goes to sleep).
-It does not hand the lock over between messages (``time.sleep(0)``): a tick that took it then
+It does not hand the lock over between steps (``time.sleep(0)``): a tick that took it then
 left the writer waiting for it, and the interpreter's forced switch took it back from the tick
 half a millisecond later, in the middle of its tasks (quick `caudal bench --only recorder`,
 three alternated pairs under load: the writer's CPU 197-210 us a tick against 249-255, the
@@ -67,7 +67,7 @@ SETTLE_S = 30.0  # after the run: the longest settle() waits for the writer to t
 
 class Consumer(Protocol):
     """What the writer thread feeds: ``take(raw)`` per tick (None, or an iterator of steps the writer
-    paces: one step per message), ``idle()`` when the queue is empty."""
+    paces), ``idle()`` when the queue is empty."""
 
     name: str
 
@@ -142,7 +142,7 @@ class Handoff:
         # the tick never waits again. In real time a full queue always drops.
         self.wait_when_full = wait_when_full and pace is None
         self._room = threading.Event()
-        self._est_ns = 0  # how long a step (a message) has taken lately (the pacing's estimate)
+        self._est_ns = 0  # how long a step (a part of a record) has taken lately (the pacing's estimate)
         self._pending: Iterator[None] | None = None  # the record being written, step by step
         self._q: deque[RawTick] = deque()
         # the writer's doorbell: a bare lock the writer blocks on and the tick releases (one C call; an Event's

@@ -32,12 +32,13 @@ from typing import IO, Any
 
 import can
 from can.io.canutils import CanutilsLogWriter
-from mcap.writer import CompressionType, IndexType, Writer
+from mcap.writer import CompressionType, IndexType
 
 from firmware_py.supervisor import Fault
 from tools.runlog import schema as sch
 from tools.runlog.encode import dumps_bytes, encode_value
 from tools.runlog.layout import CAN_LOG, MCAP_FILE
+from tools.runlog.mcap_writer import FastWriter, Message
 from tools.runlog.recorder import RawTick, log_frames, tick_rest
 
 log = logging.getLogger(__name__)
@@ -99,8 +100,8 @@ class McapSink:
         self._file = _Written(root / MCAP_FILE)
         # no per-message indexes: they were a third of the file and of the writer's work; readers seek
         # by the chunk indexes (each chunk's time range) and read a chunk whole
-        self.w = Writer(self._file, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD,
-                        index_types=IndexType.CHUNK | IndexType.ATTACHMENT | IndexType.METADATA)
+        self.w = FastWriter(self._file, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD,
+                            index_types=IndexType.CHUNK | IndexType.ATTACHMENT | IndexType.METADATA)
         self.w.start(profile=PROFILE, library=header.get("library", "caudal"))
         self._can_file: IO[str] | None = open(root / CAN_LOG, "w", encoding="ascii", newline="\n") if can_log else None
         self._can = CanutilsLogWriter(self._can_file) if self._can_file is not None else None
@@ -140,29 +141,30 @@ class McapSink:
 
     # ---- one tick ----------------------------------------------------------------------
     def take(self, raw: RawTick) -> Iterator[None]:
-        """Write one tick's messages, one step per message (the hand-off paces the steps in real time)."""
+        """Write one tick's messages, in three steps (the hand-off paces the steps in real time): the topics, the
+        faults and the ports' traffic encoded, then the file's records written at once (:class:`FastWriter`)."""
         t = raw.t_ns
-        add = self.w.add_message
+        out: list[Message] = []
+        put = out.append
         life = raw.ins.get("life")
         if life is not None:
             cid = self._channel("lifecycle", "lifecycle", "/caudal/lifecycle", "caudal.Lifecycle", sch.LIFECYCLE)
-            add(cid, t, dumps_bytes({"state": life}), t)
-            yield
+            put((cid, dumps_bytes({"state": life}), t, 0))
+        channels = self._channels
         for name, smp in raw.pub:
             tp = type(smp.value)
-            cid = self._channels.get(("topic", name, tp.__name__))
+            cid = channels.get(("topic", name, tp.__name__))
             if cid is None:
                 cid = self._topic(name, tp)
-            add(cid, t, dumps_bytes(encode_value(smp.value)), smp.t_ns, smp.seq & 0xFFFFFFFF)
-            yield
+            put((cid, dumps_bytes(encode_value(smp.value)), smp.t_ns, smp.seq & 0xFFFFFFFF))
+        yield
         for f in raw.faults:
             cid = self._channel("fault", "faults", "/caudal/faults", "caudal.Fault", sch.schema_for_type(Fault))
-            add(cid, t, dumps_bytes(encode_value(f)), t)
-            yield
+            put((cid, dumps_bytes(encode_value(f)), t, 0))
         for m in log_frames(raw):
             port = str(m.channel)
             cid = self._channel("can", port, f"/can/{port}", "caudal.CanFrame", sch.CAN_FRAME)
-            add(cid, t, dumps_bytes(frame_json(m)), t)
+            put((cid, dumps_bytes(frame_json(m)), t, 0))
             if self._can is not None:
                 self._can.on_message_received(m)
         for direction, table in (("rx", raw.rx), ("tx", raw.tx)):
@@ -171,7 +173,7 @@ class McapSink:
                     continue
                 cid = self._channel("serial", port, f"/serial/{port}/{direction}", "caudal.SerialBytes", sch.SERIAL,
                                     {"caudal.direction": direction})
-                add(cid, t, dumps_bytes({"n": len(data), "data_base64": base64.b64encode(data).decode()}), t)
+                put((cid, dumps_bytes({"n": len(data), "data_base64": base64.b64encode(data).decode()}), t, 0))
         yield
         if raw.timing is not None:
             cid = self._channel("timing", "timing", "/caudal/timing", "caudal.TickTiming", sch.TIMING)
@@ -179,15 +181,17 @@ class McapSink:
             prev = self._totals if self._totals is not None else totals
             tasks = {n: round(tot1 - tot0, 2) for n, tot0, tot1 in zip(self.tasks, prev, totals) if tot1 != tot0}
             self._totals = totals
-            add(cid, t, dumps_bytes({"tick_us": round(tick_us, 2), "tasks_us": tasks}), t)
+            put((cid, dumps_bytes({"tick_us": round(tick_us, 2), "tasks_us": tasks}), t, 0))
         cid = self._channel("tick", "tick", "/caudal/tick", "caudal.Tick", sch.TICK)
+        put((cid, dumps_bytes(tick_rest(raw)), t, self.records & 0xFFFFFFFF))
         before = self._file.writes
-        if before != self._seen_writes:  # a chunk went to the file during this record: the ones before it are whole
+        if before != self._seen_writes:  # a chunk went to the file while channels were added: the ticks before are whole
             self.kept_records = self.records
-        add(cid, t, dumps_bytes(tick_rest(raw)), t, self.records & 0xFFFFFFFF)
+        self.w.add_messages(t, out)
         self.records += 1
-        if self._file.writes != before:  # ... and this one too, when its last message finished the chunk
-            self.kept_records = self.records
+        if self._file.writes != before:  # a chunk went to the file with this tick's messages: the ticks before it are
+            # whole, and this one too when its last message (the tick message) finished the chunk
+            self.kept_records = self.records if self.w.open_messages == 0 else self.records - 1
         self._seen_writes = self._file.writes
 
     def _topic(self, name: str, tp: type) -> int:
