@@ -72,6 +72,8 @@ def test_quick_reports_every_part_and_the_machine(quick: dict[str, Any]) -> None
     rec = r["details"]["recorder"]["variants"]
     assert set(rec) == {"off", "log", "live", "live_slow", "live_dead", "rt_off", "rt_log"}
     assert rec["rt_log"]["ticks"] > 0 and rec["rt_log"]["skipped_ticks"] >= 0 and rec["off"]["added_us"] == 0.0
+    writer = r["details"]["recorder"]["writer"]  # the sink's own work over captured ticks
+    assert writer["ticks"] > 0 and writer["take_us_per_tick"] > 0 and r["recorder_take_us_per_tick"] > 0
     tick = r["details"]["tickcpu"]
     for profile in ("dolphin", "mfc-fish"):
         assert tick[profile]["hyperperiod_ticks"] == 10

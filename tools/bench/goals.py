@@ -83,7 +83,9 @@ def evaluate(fig: dict[str, Any]) -> list[GoalResult]:
                      "<=", "us", fig.get("recorder_added_us_p50_reason", ""), extra_ok=not dropped,
                      extra_note=(f"{dropped} tick records dropped" if dropped else "no record dropped") +
                      f"; {fig.get('recorder_rt_skipped')} of {fig.get('recorder_rt_ticks')} ticks skipped "
-                     f"({fig.get('recorder_rt_skipped_without')} without --log)"))
+                     f"({fig.get('recorder_rt_skipped_without')} without --log); the writer's own work "
+                     f"{fig.get('recorder_take_us_per_tick_normalised', fig.get('recorder_take_us_per_tick'))} us a tick"
+                     + (" normalised" if fig.get("recorder_take_us_per_tick_normalised") is not None else "")))
     for key, who in (("live_added_us_p50", "no client"), ("live_slow_added_us_p50", "a client that reads nothing"),
                      ("live_dead_added_us_p50", "a client that died")):
         norm = fig.get(f"{key}_normalised") is not None

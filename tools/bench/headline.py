@@ -76,7 +76,8 @@ def normalised(r: dict[str, Any]) -> dict[str, Any]:
     k = REFERENCE_HOST_NS / host
     out: dict[str, Any] = {}
     for key in ("tick_cpu_us_p50", "tick_cpu_us_p50_mfc", "tick_cpu_us_p50_pure", "recorder_added_us_p50",
-                "recorder_lockstep_added_us_p50", "live_added_us_p50", "live_slow_added_us_p50", "live_dead_added_us_p50"):
+                "recorder_lockstep_added_us_p50", "recorder_take_us_per_tick",
+                "live_added_us_p50", "live_slow_added_us_p50", "live_dead_added_us_p50"):
         if r.get(key) is not None:
             out[f"{key}_normalised"] = round(r[key] * k, 2)
     for key in ("lockstep_speedup", "lockstep_speedup_mfc", "lockstep_speedup_pure", "lockstep_speedup_mfc_pure",
@@ -112,6 +113,7 @@ def _recorder(d: dict[str, Any]) -> dict[str, Any]:
     rt = v["rt_log"]
     return {"recorder_added_us_p50": rt["added_us"], "recorder_lockstep_added_us_p50": v["log"]["added_us"],
             "recorder_writer_us_per_tick": rt["other_threads_us_per_tick"],
+            "recorder_take_us_per_tick": (d.get("writer") or {}).get("take_us_per_tick"),
             "recorder_dropped": rt["dropped_records"], "recorder_rt_skipped": rt["skipped_ticks"],
             "recorder_rt_skipped_without": v["rt_off"]["skipped_ticks"], "recorder_rt_ticks": rt["ticks"],
             "live_added_us_p50": v["live"]["added_us"], "live_slow_added_us_p50": v["live_slow"]["added_us"],

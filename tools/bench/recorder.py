@@ -16,7 +16,8 @@ cycles (10 ms) of the mean per tick, as in ``tickcpu``; "added" is the median ov
 variant's figure minus ``off``'s in the same round (the variants of a round run one after the
 other, so a change of the host's load between rounds cancels; the pooled difference, which it
 does not cancel, is ``added_pooled_us``, and the rounds' spread ``added_rounds_us``). Normalised
-with the host speed (SPEC §8).
+with the host speed (SPEC §8). Last, the writer's own work alone (``writer``: the run log's sink over
+captured ticks, :mod:`tools.bench.writer_cpu`).
 """
 from __future__ import annotations
 
@@ -31,6 +32,7 @@ from typing import Any
 
 from firmware_py.config import load_config
 from tools.bench.dist import summarize
+from tools.bench import writer_cpu
 from tools.bench.lockstep import WARMUP_S, hyperperiod_ticks
 from tools.runner import open_session
 
@@ -167,6 +169,9 @@ def run(seconds: float, rounds: int, progress: Callable[[str, float], Progress |
             "ticks": ticks[v], "skipped_ticks": skipped[v], "task_overruns": overruns[v],
             "tick_late_us_p99_max": max(a["late"]) if a["late"] else None,
         }
+    if progress:
+        progress("recorder: the writer's own CPU per tick", 3.0)
+    out["writer"] = writer_cpu.run()  # the sink's work alone, over captured ticks: no pacing, no tick beside it
     out["definition"] = ("tick thread CPU per 1 ms tick (devices + tasks + hooks), mean over each 10 ms task-table "
                          "cycle, median over cycles; added = the median over rounds of the variant minus 'off' in the "
                          "same round (rt_*: minus 'rt_off', the tick from the clock's return to its last hook); the "

@@ -199,7 +199,7 @@ RUNNERS: dict[str, Callable[[Plan, Live], dict[str, Any]]] = {
 }
 #: the stages each part shows in the live line
 STAGES = {"rtloop": lambda p: len(RATES_HZ) * p.rt_rounds * (1 + len(LOOP_VARIANTS)), "tickcpu": lambda p: 4,
-           "lockstep": lambda p: 4, "recorder": lambda p: 7 * p.recorder_rounds, "parser": lambda p: 1,
+           "lockstep": lambda p: 4, "recorder": lambda p: 7 * p.recorder_rounds + 1, "parser": lambda p: 1,
            "can": lambda p: 1, "bridge": lambda p: 1, "telemetry": lambda p: 1, "flood": lambda p: 1,
            "memory": lambda p: 1, "startup": lambda p: 1, "sweep": lambda p: 1}
 
