@@ -88,7 +88,7 @@ def test_fast_path_writes_the_libraries_file_byte_for_byte(run_messages):
     want = [(cid, t, d, p, s) for t, msgs in ticks[: len(ticks) // 2] for cid, d, p, s in msgs]
     assert got[: len(want)] == want
     st = r.get_summary().statistics
-    assert st.message_count == len(got) and st.chunk_count > 20
+    assert st.message_count == len(got) and st.chunk_count > 40
     assert st.message_start_time == ticks[0][0] and st.message_end_time == ticks[-1][0]
     assert sum(st.channel_message_counts.values()) == len(got)
     chunk_sizes = [ci.uncompressed_size for ci in r.get_summary().chunk_indexes]

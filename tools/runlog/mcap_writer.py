@@ -3,7 +3,7 @@
 The library's ``add_message`` builds a ``Message`` dataclass, a ``MessageIndex`` entry per
 message (kept even when message indexes are not written), updates the statistics and packs each
 field with its own ``struct.pack`` into the chunk's buffer: it was half of the writer thread's time
-(lockstep dolphin ticks here: 56 of 117 us a tick, 8.4 messages). :meth:`FastWriter.add_messages`
+(lockstep dolphin ticks here: 56-59 of 119-126 us a tick, 8.4 messages; this path: 15). :meth:`FastWriter.add_messages`
 takes a tick's messages (one log time) at once: each Message record (opcode, length, channel id,
 sequence, log time, publish time, data) is one precompiled :class:`struct.Struct` pack, and the
 tick's records go into the library's own chunk builder in one write. It keeps consistent what the
@@ -106,7 +106,8 @@ class FastWriter(Writer):
 
     @property
     def open_messages(self) -> int:
-        """How many messages the chunk in progress holds (0: every message so far is in a finished chunk)."""
+        """How many messages the chunk in progress holds (0: every message so far is in a finished chunk; -1: not known,
+        on the library's path, so a caller counts the last tick as not yet whole)."""
         if not self.fast:
             return -1
         return int(self._builder.num_messages)
