@@ -19,8 +19,9 @@ threads share one; a thread that wants it back waits up to the switch interval, 
 skipped 15 % of the ticks when the writer worked in bursts). So it is paced (:class:`Pace`):
 it works one step at a time (a consumer's ``take`` yields between its steps: the run log's sink
 takes three a tick), and starts one only when it expects to finish it (its recent times)
-before the next tick's deadline less a guard; otherwise it sleeps: it works in the idle part of each period and leaves the lock free when the next tick comes (the clock wakes the
-tick for its final spin before the guard, and gets the lock when the writer goes to sleep).
+before the next tick's deadline less a guard; otherwise it sleeps: it works in the idle part
+of each period and leaves the lock free when the next tick comes (the clock wakes the tick for
+its final spin before the guard, and gets the lock when the writer goes to sleep).
 It does not hand the lock over between steps (``time.sleep(0)``): a tick that took it then
 left the writer waiting for it, and the interpreter's forced switch took it back from the tick
 half a millisecond later, in the middle of its tasks (quick `caudal bench --only recorder`,
