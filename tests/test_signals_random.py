@@ -62,7 +62,13 @@ class Trial:
 
 
 def _startup_s() -> float:
-    """caudal's entry point to the first tick on this machine, now (one real-time run, stopped at once)."""
+    """caudal's entry point to the first tick on this machine, now: the quickest of three real-time runs, each
+    stopped at once. One run alone can take several times the usual (a cold cache, a burst of load), and then
+    every "start-up" moment drawn from it fell after the ports were open (seen in a run under load: 0 of 17)."""
+    return min(_one_startup_s() for _ in range(3))
+
+
+def _one_startup_s() -> float:
     with Proc([*without_fifo(), *caudal_cmd(), "run", "--realtime", "--duration", "0", "--json", "--no-progress"]) as p:
         entry = p.wait_handler()
         p.wait_for(RUN_READY)
