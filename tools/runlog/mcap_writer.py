@@ -70,10 +70,7 @@ class FastWriter(Writer):
         if not messages:
             return
         st = self._stats
-        if st.message_count == 0 or log_time < st.message_start_time:
-            st.message_start_time = log_time
-        if log_time > st.message_end_time:
-            st.message_end_time = log_time
+        _widen(st, st.message_count == 0, log_time)
         st.message_count += len(messages)
         counts = self._counts
         cb = self._builder
@@ -97,10 +94,7 @@ class FastWriter(Writer):
     def _put(self, log_time: int, parts: list[bytes]) -> None:
         """Message records into the open chunk, and the chunk's message count and time range as the library keeps them."""
         cb = self._builder
-        if cb.num_messages == 0 or log_time < cb.message_start_time:
-            cb.message_start_time = log_time
-        if log_time > cb.message_end_time:
-            cb.message_end_time = log_time
+        _widen(cb, cb.num_messages == 0, log_time)
         cb.num_messages += len(parts)
         cb.record_writer.write(b"".join(parts))
 
@@ -111,3 +105,11 @@ class FastWriter(Writer):
         if not self.fast:
             return -1
         return int(self._builder.num_messages)
+
+
+def _widen(rec: Any, empty: bool, log_time: int) -> None:
+    """A time range as the library keeps it (the file's statistics, a chunk's): from the first message, widened."""
+    if empty or log_time < rec.message_start_time:
+        rec.message_start_time = log_time
+    if log_time > rec.message_end_time:
+        rec.message_end_time = log_time
