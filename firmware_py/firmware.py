@@ -27,6 +27,7 @@ from firmware_py.scheduler import Scheduler, SchedulerError
 from firmware_py.service_watchdog import ServiceWatchdog
 from firmware_py.stop_signals import STOP_SIGNALS, signal_name
 from firmware_py.supervisor import Supervisor
+from firmware_py.thread_usage import ZERO, ThreadUsage, thread_usage
 from firmware_py.topics import Topics
 
 log = logging.getLogger(__name__)
@@ -56,6 +57,8 @@ class Firmware:
         self.stop_signal: str | None = None
         self.later_signals: list[str] = []  # signals after the first: they never cut the safe stop short
         self.stop_result: dict[str, Any] | None = None
+        # the ticking thread's preemptions and page faults over the runs (None: the platform does not count them)
+        self.thread_usage: ThreadUsage | None = ZERO
         ctx = BuildContext(config, ports, self.topics, self.supervisor, self.lifecycle, check_only)
         try:
             self.parts = builder(self.profile)(ctx)
@@ -148,7 +151,15 @@ class Firmware:
             self.service.notify("READY=1", f"STATUS={self.profile} firmware active")
             if self.service_watchdog is not None:
                 self.service_watchdog.restart()
-        self.scheduler.run(duration_s, should_stop=stop, on_progress=on_progress)
+        u0 = thread_usage()
+        try:
+            self.scheduler.run(duration_s, should_stop=stop, on_progress=on_progress)
+        finally:
+            u1 = thread_usage()
+            if u0 is None or u1 is None or self.thread_usage is None:
+                self.thread_usage = None
+            else:
+                self.thread_usage = self.thread_usage.plus(u1.since(u0))
 
     def safe_stop(self, reason: str) -> dict[str, Any]:
         """Drive every actuator to its safe state, ticking the scheduler meanwhile."""
@@ -268,6 +279,7 @@ class Firmware:
             "stop_signal": self.stop_signal,
             "later_signals": list(self.later_signals),
             "tasks": tasks,
+            "tick_thread": None if self.thread_usage is None else self.thread_usage.as_dict(),
             "faults": self.supervisor.as_dicts(),
             "active_faults": self.supervisor.active_names(),
             "actuators": actuators,

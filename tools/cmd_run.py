@@ -184,6 +184,7 @@ def _run(args: argparse.Namespace, session: Any, plan: RunPlan, caught: Pending)
         result["sim_failures"] = list(session.world.failures)
     if session.realtime_setup is not None:
         result["realtime_setup"] = session.realtime_setup.message
+        result["realtime_sched_fifo"] = session.realtime_setup.sched_fifo
     return result
 
 

@@ -22,6 +22,9 @@ def format_summary(s: dict[str, Any]) -> str:
     for name, t in s["tasks"].items():
         lines.append(f"  {name:<14}{t['period_ms']:>7g}ms{t['priority']:>6}{t['runs']:>9}{t['run_us_p50']:>9.1f}"
                      f"{t['run_us_p99']:>9.1f}{t['run_us_max']:>9.1f}{t['budget_us']:>8g}{t['overruns']:>10}{t['errors']:>8}")
+    if s.get("realtime") and s.get("tick_thread"):
+        lines.extend(tick_thread_lines(s["tick_thread"], sum(t["overruns"] for t in s["tasks"].values()),
+                                       s.get("realtime_sched_fifo")))
     if s.get("counters"):
         lines.append("")
         for name, c in s["counters"].items():
@@ -49,3 +52,22 @@ def format_summary(s: dict[str, Any]) -> str:
         st = s["stop"]
         lines.append(f"  safe stop: {st['reason']}; {st['took_s'] * 1e3:.0f} ms; all actuators safe: {st['all_safe']}")
     return "\n".join(lines)
+
+
+
+def tick_thread_lines(u: dict[str, int], overruns: int, sched_fifo: bool | None) -> list[str]:
+    """What the host did to the ticking thread, and what that says about the run's overruns."""
+    n, major, minor = u["involuntary_switches"], u["page_faults_major"], u["page_faults_minor"]
+    out = [f"  tick thread: taken off its CPU {n} times (involuntary context switches); "
+           f"page faults {major} from disk, {minor} on first touch"]
+    if overruns and n:
+        who = ("the kernel or a higher-priority real-time thread (with SCHED_FIFO only those can)" if sched_fifo
+               else "other threads (no SCHED_FIFO: see the real-time line above for how to get it)")
+        out.append(f"    {who} ran in its place: some of the {overruns} overruns may be theirs; keep other real-time "
+                   "work off its CPU")
+    if major:
+        out.append("    it waited for pages read from disk: allow locked memory (RLIMIT_MEMLOCK; caudal doctor)")
+    if overruns and not n and not major:
+        out.append(f"    none of the {overruns} overruns came from another thread or from paging: they are the tasks' "
+                   "own time, interrupts, or (on a virtual machine) its host taking the CPU")
+    return out
