@@ -224,8 +224,13 @@ class Recorder:
                 self._w_pre = time.perf_counter()
             if self._phased:
                 self._drain(self._phased, "pre")
-            # the bytes the devices delivered while they stepped (devices deliver only then)
-            self._rx = {tap.port: tap.take_rx() for tap in self.serial_taps if tap.rx_pending}
+            # the bytes the devices delivered while they stepped (devices deliver only then); a loop, not a
+            # comprehension, which costs the tick a function call of its own
+            rx: dict[str, bytes] = {}
+            for tap in self.serial_taps:
+                if tap.rx_pending:
+                    rx[tap.port] = tap.take_rx()
+            self._rx = rx
             ins: dict[str, Any] = {}
             state = self.fw.lifecycle.state
             if state is not self._life:
@@ -282,8 +287,11 @@ class Recorder:
         if self.closed:
             return None
         try:
-            if self.can_sources:
-                self._drain(self.can_sources, "post")
+            for src in self.can_sources:
+                got = src.drain("post")
+                if got:
+                    self._frames.append((src.port, got))
+                    self._n_frames += len(got)
             j = self._journal
             pub: list[tuple[str, Sample]] = []
             if j:
@@ -299,9 +307,12 @@ class Recorder:
                 cleared = sup.cleared[self._n_cleared:]
                 self._n_cleared = len(sup.cleared)
             pwm: dict[str, list[int | bool]] = {}
-            if self._pwm_changes != list(map(_CHANGES, self._pwm_counted)) or self._pwm_uncounted:
+            if self._pwm_uncounted or self._pwm_changes != list(map(_CHANGES, self._pwm_counted)):
                 pwm = self._pwm_changed()
-            tx = {tap.port: tap.take_tx() for tap in self.serial_taps if tap.tx_pending}
+            tx: dict[str, bytes] = {}
+            for tap in self.serial_taps:
+                if tap.tx_pending:
+                    tx[tap.port] = tap.take_tx()
             frames = self._frames
             n_frames = self._n_frames
             if n_frames:
