@@ -67,6 +67,9 @@ class RealtimeSetup:
     memory_locked: bool
     priority: int
     message: str
+    # the calling thread's scheduling before (what :func:`restore_scheduling` gives back); None: unknown
+    previous_policy: int | None = None
+    previous_priority: int = 0
 
 
 _MCL_CURRENT = 1
@@ -81,6 +84,11 @@ def enable_realtime(priority: int = 50) -> RealtimeSetup:
     """
     notes: list[str] = []
     fifo = False
+    try:
+        prev_policy: int | None = os.sched_getscheduler(0)
+        prev_priority = os.sched_getparam(0).sched_priority
+    except (OSError, AttributeError):
+        prev_policy, prev_priority = None, 0
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
         fifo = True
@@ -109,4 +117,23 @@ def enable_realtime(priority: int = 50) -> RealtimeSetup:
         log.warning("real-time scheduling not fully available: %s", message)
     else:
         log.info("%s (priority %d)", message, priority)
-    return RealtimeSetup(sched_fifo=fifo, memory_locked=locked, priority=priority, message=message)
+    return RealtimeSetup(sched_fifo=fifo, memory_locked=locked, priority=priority, message=message,
+                         previous_policy=prev_policy, previous_priority=prev_priority)
+
+
+def restore_scheduling(setup: RealtimeSetup) -> None:
+    """Give back what :func:`enable_realtime` took, from the thread that called it: its scheduling policy
+    (threads and processes started from it later do not inherit SCHED_FIFO: a test's helper process
+    pinned beside it, a second session's threads) and the memory lock. Never raises."""
+    if setup.sched_fifo and setup.previous_policy is not None:
+        try:
+            os.sched_setscheduler(0, setup.previous_policy, os.sched_param(setup.previous_priority))
+        except (OSError, AttributeError) as exc:
+            log.warning("could not restore the scheduling policy after real time (%s)", exc)
+    if setup.memory_locked:
+        try:
+            import ctypes
+
+            ctypes.CDLL(None, use_errno=True).munlockall()
+        except (OSError, AttributeError) as exc:
+            log.warning("could not unlock memory after real time (%s)", exc)

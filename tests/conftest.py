@@ -70,3 +70,27 @@ def run_dir(tmp_path: Path) -> Iterator[Path]:
         yield d
     finally:
         shutil.rmtree(d, ignore_errors=True)
+
+
+def _scheduling() -> tuple[int, int] | None:
+    try:
+        return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    except (OSError, AttributeError):  # not Linux
+        return None
+
+
+@pytest.fixture(autouse=True)
+def _scheduling_left_as_it_was() -> Iterator[None]:
+    """A test that leaves the test process at SCHED_FIFO (a real-time session not closed, enable_realtime without
+    restore_scheduling) makes every later test's threads and helper processes real-time: a CPU-bound helper then
+    starves the test that started it. Such a test fails here, and the process is put back."""
+    before = _scheduling()
+    yield
+    after = _scheduling()
+    if before is not None and after != before:
+        try:
+            os.sched_setscheduler(0, before[0], os.sched_param(before[1]))
+        except OSError:
+            pass
+        pytest.fail(f"the test left this process's scheduling at {after}, not {before}: close its real-time session "
+                    "or call hal.clock.restore_scheduling", pytrace=False)

@@ -6,7 +6,7 @@ import pytest
 
 from firmware_py.lifecycle import Lifecycle, LifecycleError, NotActiveError, State
 from firmware_py.scheduler import Scheduler, TaskSpec
-from hal.clock import MonotonicClock, enable_realtime
+from hal.clock import MonotonicClock, enable_realtime, restore_scheduling
 from sim_hal.clock import VirtualClock
 
 
@@ -36,15 +36,35 @@ def test_monotonic_clock_never_returns_before_the_deadline():
 
 
 def test_realtime_setup_never_raises_and_says_what_it_got():
-    r = enable_realtime(10)
-    assert isinstance(r.sched_fifo, bool) and isinstance(r.memory_locked, bool)
-    assert r.message
-    # leave the test process as it was
     import os
+    before = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+    r = enable_realtime(10)
     try:
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    except OSError:
-        pass
+        assert isinstance(r.sched_fifo, bool) and isinstance(r.memory_locked, bool)
+        assert r.message
+        if r.sched_fifo:
+            assert os.sched_getscheduler(0) == os.SCHED_FIFO
+    finally:
+        restore_scheduling(r)
+    # the process is left as it was: a later test's processes and threads do not inherit SCHED_FIFO
+    assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
+
+
+def test_a_real_time_session_gives_the_scheduling_back_when_it_closes():
+    import os
+    from firmware_py.config import load_config
+    from tools.runner import open_session
+
+    before = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+    s = open_session(load_config(None, profile="dolphin"), hal="sim", realtime=True)
+    try:
+        s.firmware.run(0.05)
+        fifo = s.realtime_setup.sched_fifo
+        if fifo:
+            assert os.sched_getscheduler(0) == os.SCHED_FIFO
+    finally:
+        s.close()
+    assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
 
 
 class SteppedRealtimeClock:

@@ -32,11 +32,15 @@ def test_a_run_summary_counts_the_ticking_threads_preemptions_and_page_faults() 
 def test_a_run_on_a_cpu_shared_with_a_busy_process_counts_the_preemptions() -> None:
     """Two CPU-bound threads on one CPU: the kernel must switch between them, and the summary says so."""
     cpu = min(os.sched_getaffinity(0))
-    hog = subprocess.Popen([sys.executable, "-c", f"import os; os.sched_setaffinity(0, {{{cpu}}}); print('ready', flush=True)\n"
-                            "while True: pass"], stdout=subprocess.PIPE, text=True)
+    # both at the ordinary policy, whatever this process was left at: a SCHED_FIFO hog would starve this thread
+    hog = subprocess.Popen([sys.executable, "-c", "import os; os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0)); "
+                            f"os.sched_setaffinity(0, {{{cpu}}}); print('ready', flush=True)\nwhile True: pass"],
+                           stdout=subprocess.PIPE, text=True)
     mine = os.sched_getaffinity(0)
+    policy = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
     try:
         assert hog.stdout is not None and hog.stdout.readline().strip() == "ready"
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
         os.sched_setaffinity(0, {cpu})  # this thread only: the lockstep run below shares the hog's CPU
         s = open_session(load_config(None, profile="dolphin"), hal="sim", realtime=False)
         try:
@@ -48,6 +52,10 @@ def test_a_run_on_a_cpu_shared_with_a_busy_process_counts_the_preemptions() -> N
             s.close()
     finally:
         os.sched_setaffinity(0, mine)
+        try:
+            os.sched_setscheduler(0, policy[0], os.sched_param(policy[1]))
+        except OSError:
+            pass  # not allowed back up: this thread stays at the ordinary policy
         hog.kill()
         hog.wait()
     assert before is not None and after is not None

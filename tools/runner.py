@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from hal.clock import MonotonicClock, enable_realtime
+from hal.clock import MonotonicClock, enable_realtime, restore_scheduling
 from hal.linux import open_linux_ports
 from hal.service import ServiceManager
 from firmware_py.config import RobotConfig
@@ -55,6 +55,8 @@ class Session:
             self.firmware.ports.close()
             if self.world is not None:
                 self.world.close()
+            if self.realtime_setup is not None:  # the process goes on (a sweep's next point, a test): as it was
+                restore_scheduling(self.realtime_setup)
 
 
 def check_startable(config: RobotConfig, profile: str | None = None) -> None:
