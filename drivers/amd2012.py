@@ -158,7 +158,7 @@ class Calibration:
         return _interp(pulse_us, self.pulses_us, self.volts)
 
     def pulse_ns_to_volts(self, pulse_ns: int) -> float:
-        return self.pulse_us_to_volts(pulse_ns / 1000.0)
+        return _interp(pulse_ns / 1000.0, self.pulses_us, self.volts)
 
 
 def _interp(x: float, xs: tuple[float, ...], ys: tuple[float, ...]) -> float:

@@ -37,7 +37,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from drivers.amd2012 import (HARD_MAX_VOLTS, HARD_MIN_VOLTS, VOLTS_TOLERANCE_V, AmplifierConfig, AmplifierConfigError,
-                             Calibration, check_grid, count_volts, nearest_count)
+                             Calibration, check_grid)
+from drivers.amp_grid import AmpGrid, amp_grid, table_counts
 from drivers.f28069_epwm import EpwmTiming, choose_timing
 from hal.clock import Clock
 from hal.pwm import PwmOutput
@@ -82,6 +83,7 @@ class AmpInterlock:
         self.clock = clock
         self.cal = Calibration(cfg.calibration)
         self.timing: EpwmTiming = choose_timing(cfg.period_ns, cfg.epwm_sysclk_hz)
+        self.grid: AmpGrid = amp_grid(self.cal, self.timing)  # count -> pulse, volts: computed once
         self.period_ns = cfg.period_ns
         self._start = cfg  # retune() never goes beyond its envelope or its slew limit
         # the envelope requests are clamped to (volts, CMPA counts), and the one the gate checks:
@@ -106,18 +108,10 @@ class AmpInterlock:
     # ---- derived limits ------------------------------------------------------
     def volts_of_count(self, count: int) -> float:
         """The voltage a CMPA count encodes, through the integer-ns pulse a port is given."""
-        return count_volts(self.cal, self.timing, count)
+        return self.grid.count_volts(count)
 
     def _envelope_counts(self, vmin: float, vmax: float) -> tuple[int, int]:
-        t = self.timing
-        ns_lo = math.ceil(self.cal.pulses_us[0] * 1000)
-        ns_hi = math.floor(self.cal.pulses_us[-1] * 1000)
-        c_lo = t.ns_to_counts_floor(ns_lo)
-        while t.counts_to_int_ns(c_lo) < ns_lo:
-            c_lo += 1
-        c_hi = min(t.ns_to_counts_floor(ns_hi) + 1, t.tbprd)
-        while c_hi > 0 and t.counts_to_int_ns(c_hi) > ns_hi:
-            c_hi -= 1
+        c_lo, c_hi = table_counts(self.cal, self.timing)
         lo = self._search(c_lo, c_hi, lambda c: self.volts_of_count(c) >= vmin)
         hi = self._search(c_lo, c_hi, lambda c: self.volts_of_count(c) > vmax) - 1
         if lo > hi or lo < c_lo or hi > c_hi:
@@ -140,9 +134,9 @@ class AmpInterlock:
 
     def _nearest_count(self, volts: float, target: bool = False) -> int:
         """The count nearest ``volts`` inside the gate's envelope (``target``: the requests' envelope)."""
-        c = nearest_count(self.cal, self.timing, volts)
+        c = self.grid.nearest_count(volts)
         lo, hi = (self._tlo, self._thi) if target else (self._lo, self._hi)
-        return min(max(c, lo), hi)
+        return lo if c < lo else hi if c > hi else c
 
     # ---- a narrower envelope, a lower slew limit while running -------------------
     def retune(self, cfg: AmplifierConfig) -> None:
@@ -252,11 +246,13 @@ class AmpInterlock:
     @property
     def at_safe_level(self) -> bool:
         """At the safe count, judged on the volts applied: the port's pulse, decoded, within 1 V of the safe level."""
+        if self._count != self.safe_count:  # not there yet: no need to ask the port
+            return False
         try:
             on_port = self.port.pulse_ns if self.port.enabled else None
         except Exception:  # noqa: BLE001 - a port that cannot answer is not known safe
             return False
-        return (self._count == self.safe_count and on_port == self.safe_pulse_ns
+        return (on_port == self.safe_pulse_ns
                 and abs(self.cal.pulse_ns_to_volts(on_port) - self.cfg.safe_volts) <= VOLTS_TOLERANCE_V)
 
     # ---- the one path to the port --------------------------------------------
@@ -278,12 +274,14 @@ class AmpInterlock:
     def _target(self, volts: float | None) -> tuple[int, bool]:
         if not self.armed or volts is None:
             return self.safe_count, False
-        if isinstance(volts, bool) or not isinstance(volts, (int, float)) or not math.isfinite(volts):
+        if (type(volts) is not float and (isinstance(volts, bool) or not isinstance(volts, (int, float)))
+                or not math.isfinite(volts)):
             self.counts["nonfinite"] += 1
             return self.safe_count, False
-        v = min(max(float(volts), self._tmin), self._tmax)
+        v = float(volts)
+        v = self._tmin if self._tmin > v else self._tmax if self._tmax < v else v  # min(max(v, tmin), tmax)
         count = self._nearest_count(v, target=True)  # clamped: what the channel puts out is not what was asked
-        clamped = not (v == volts and abs(self.volts_of_count(count) - v) <= VOLTS_TOLERANCE_V)
+        clamped = not (v == volts and abs(self.grid.count_volts(count) - v) <= VOLTS_TOLERANCE_V)
         if clamped:
             self.counts["clamped"] += 1
         return count, clamped
@@ -294,7 +292,7 @@ class AmpInterlock:
         ``None`` when no count is (the present pulse is off the grid and the budget
         is below the distance to either neighbour): nothing is written then.
         """
-        v = self.volts_of_count
+        v = self.grid.count_volts
         v0 = self._volts
         vt = v(target)
         if abs(vt - v0) <= budget_v:
@@ -331,15 +329,15 @@ class AmpInterlock:
             if dt < 0:
                 self.counts["clock_backwards"] += 1
                 dt = 0
-            budget = self._slew_per_ns * min(dt, self.period_ns)
+            budget = self._slew_per_ns * (dt if dt <= self.period_ns else self.period_ns)
             stepped = self._step(target, budget)
         slew_limited = stepped != target
         if slew_limited and not first:
             self.counts["slew_limited"] += 1
         if stepped is not None and (first or self._edge_count is not None
-                                    or self._pulse_ns != self.timing.counts_to_int_ns(stepped)):
+                                    or self._pulse_ns != self.grid.count_pulse_ns(stepped)):
             self._write(stepped, budget, first)
-        return self._output(_as_request(volts), clamped, slew_limited)
+        return self._output(volts if type(volts) is float else _as_request(volts), clamped, slew_limited)
 
     def _gate(self, count: int, pulse_ns: int, volts: float, budget: float) -> str | None:
         if not (isinstance(pulse_ns, int) and 0 <= pulse_ns < self.period_ns):
@@ -353,8 +351,8 @@ class AmpInterlock:
         return None
 
     def _write(self, count: int, budget: float, first: bool) -> None:
-        pulse_ns = self.timing.counts_to_int_ns(count)
-        volts = self.cal.pulse_ns_to_volts(pulse_ns)
+        pulse_ns = self.grid.count_pulse_ns(count)
+        volts = self.cal.pulse_ns_to_volts(pulse_ns)  # decoded through the table itself: the gate checks what is written
         refused = self._gate(count, pulse_ns, volts, budget)
         if refused is not None:
             self.counts["gate_refusals"] += 1
@@ -383,12 +381,11 @@ class AmpInterlock:
             self._stretch()
 
     def _output(self, requested: float | None, clamped: bool, slew_limited: bool) -> AmpChannelOutput:
-        return AmpChannelOutput(
-            channel=self.channel, volts_requested=requested, volts_applied=self.volts_applied,
-            pulse_ns=self._pulse_ns if self._count is not None else 0,
-            cmpa=self._count if self._count is not None else 0, tbprd=self.timing.tbprd, armed=self.armed,
-            clamped=clamped, slew_limited=slew_limited, at_safe_level=self.at_safe_level, fault=self.fault,
-        )
+        written = self._count is not None
+        return AmpChannelOutput(  # the fields in order (positional: this runs four times a PWM frame)
+            self.channel, requested, self._volts if written else math.nan, self._pulse_ns if written else 0,
+            self._count if written else 0, self.timing.tbprd, self.armed, clamped, slew_limited, self.at_safe_level,
+            self.fault)
 
     def counters(self) -> dict[str, int]:
         return dict(self.counts)

@@ -1,7 +1,8 @@
 """A PWM channel that records what the firmware put on it."""
 from __future__ import annotations
 
-from collections import deque
+from array import array
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 from hal.clock import Clock
@@ -17,6 +18,61 @@ class PwmEdge:
     enabled: bool
 
 
+class PwmTrace:
+    """The last ``maxlen`` changes of a channel, oldest first, read as :class:`PwmEdge` values.
+
+    Kept as a ring of integers (time, pulse, period, enabled: four to a change) and turned
+    into :class:`PwmEdge` only when read: recording a change allocates nothing that outlives
+    the tick, so a long run does not fill the garbage collector's young generation with edges
+    (the MFC fish changes four channels every 5 ms) and set it collecting inside the firmware's
+    ticks. Iterate it, index it, take its ``len`` or ``clear`` it, as the deque it replaces.
+    """
+
+    __slots__ = ("maxlen", "_ring", "_oldest")
+
+    def __init__(self, maxlen: int) -> None:
+        if maxlen < 0:
+            raise ValueError(f"maxlen must be >= 0, got {maxlen}")
+        self.maxlen = maxlen
+        self._ring = array("q")
+        self._oldest = 0  # once full: the index of the oldest change (the next to be overwritten)
+
+    def append(self, t_ns: int, pulse_ns: int, period_ns: int, enabled: bool) -> None:
+        ring = self._ring
+        if len(ring) < 4 * self.maxlen:
+            ring.extend((t_ns, pulse_ns, period_ns, enabled))
+        elif self.maxlen:
+            i = 4 * self._oldest
+            ring[i] = t_ns
+            ring[i + 1] = pulse_ns
+            ring[i + 2] = period_ns
+            ring[i + 3] = enabled
+            self._oldest = self._oldest + 1 if self._oldest + 1 < self.maxlen else 0
+
+    def clear(self) -> None:
+        self._ring = array("q")
+        self._oldest = 0
+
+    def __len__(self) -> int:
+        return len(self._ring) // 4
+
+    def _edge(self, k: int) -> PwmEdge:
+        """The k-th oldest change (0 <= k < len)."""
+        i = 4 * ((self._oldest + k) % len(self))
+        r = self._ring
+        return PwmEdge(r[i], r[i + 1], r[i + 2], bool(r[i + 3]))
+
+    def __iter__(self) -> Iterator[PwmEdge]:
+        return (self._edge(k) for k in range(len(self)))
+
+    def __getitem__(self, index: int) -> PwmEdge:
+        n = len(self)
+        k = index + n if index < 0 else index
+        if not 0 <= k < n:
+            raise IndexError(f"PWM trace index {index} out of range ({n} changes kept)")
+        return self._edge(k)
+
+
 class RecordingPwm(PwmOutput):
     """Keeps the current output and a bounded trace of every change.
 
@@ -30,17 +86,14 @@ class RecordingPwm(PwmOutput):
         self._period_ns = period_ns
         self._pulse_ns = 0
         self._enabled = False
-        self.trace: deque[PwmEdge] = deque(maxlen=history)
+        self.trace = PwmTrace(history)
         self.writes = 0
         self.changes = 0  # how many times the output changed (a recorder compares this one number per tick)
         self.fail_writes = False
 
-    def _now(self) -> int:
-        return int(self._clock.now_ns())
-
     def _record(self) -> None:
         self.changes += 1
-        self.trace.append(PwmEdge(self._now(), self._pulse_ns, self._period_ns, self._enabled))
+        self.trace.append(int(self._clock.now_ns()), self._pulse_ns, self._period_ns, self._enabled)
 
     def _check_fault(self, what: str) -> None:
         if self.fail_writes:
@@ -67,7 +120,8 @@ class RecordingPwm(PwmOutput):
         self._record()
 
     def write_pulse_ns(self, pulse_ns: int) -> None:
-        self._check_fault("write_pulse")
+        if self.fail_writes:
+            self._check_fault("write_pulse")
         check_pulse(pulse_ns, self._period_ns)
         self.writes += 1
         if pulse_ns != self._pulse_ns:

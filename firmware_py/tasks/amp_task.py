@@ -57,6 +57,7 @@ class AmpTask(ActuatorTask):
         self.startup = self.cfg = cfg
         self.reconfigured = 0
         self.interlocks = [AmpInterlock(ch, ctx.ports.pwm(ch), cfg, ctx.ports.clock) for ch in channels]
+        self._safe_requests: tuple[None, ...] = (None,) * len(channels)  # every channel to its safe level
         sup = ctx.supervisor
         self._stale = sup.condition("amp-command-stale", "hold", self.name)
         self._invalid = sup.condition("amp-command-invalid", "hold", self.name)
@@ -67,53 +68,51 @@ class AmpTask(ActuatorTask):
 
     # ---- the task --------------------------------------------------------------
     def run(self, now_ns: int) -> None:
-        requests: list[float | None] = [None] * len(self.interlocks)
+        ils = self.interlocks
         try:
             requests = self._requests(now_ns)
         except Exception as exc:  # noqa: BLE001 - whatever failed, the channels below still ramp to safe
             self.task_errors += 1
             self._disarm_all(f"task error: {exc}")
             self.ctx.supervisor.report("amp-task-error", f"{type(exc).__name__}: {exc}", "safe-stop", source=self.name)
-            requests = [None] * len(self.interlocks)
-        outs = tuple(il.update(r) for il, r in zip(self.interlocks, requests))
+            requests = self._safe_requests
+        outs = tuple([il.update(r) for il, r in zip(ils, requests)])
         for o, fault in zip(outs, self._channel_fault):
             if o.fault is not None:
                 self._disarm_all(f"{o.channel} fault")
             fault.update(o.fault is not None, o.fault or "")
         try:
             self.ctx.topics.publish("amp.output", AmpOutput(
-                channels=outs, clamped_counts=tuple(il.counts["clamped"] for il in self.interlocks),
-                slew_limited_counts=tuple(il.counts["slew_limited"] for il in self.interlocks),
-                armed=any(il.armed for il in self.interlocks), all_at_safe_level=all(o.at_safe_level for o in outs),
-            ), now_ns)
+                outs, tuple([il.counts["clamped"] for il in ils]), tuple([il.counts["slew_limited"] for il in ils]),
+                any([il.armed for il in ils]), all([o.at_safe_level for o in outs])), now_ns)
         except Exception as exc:  # noqa: BLE001 - publishing is not worth a channel
             self.task_errors += 1
             log.warning("amp.output not published: %s", exc)
 
-    def _requests(self, now_ns: int) -> list[float | None]:
+    def _requests(self, now_ns: int) -> tuple[float | None, ...]:
         n = len(self.interlocks)
         if self.stopping:
             self._disarm_all("not active")
-            return [None] * n
+            return self._safe_requests
         value, age_ms = self.setpoint(now_ns)
         if age_ms > self.cfg.stale_command_ms:
             if self._stale.update(True, f"no fresh '{self.topic}' for {age_ms:.0f} ms (limit "
                                   f"{self.cfg.stale_command_ms:g} ms): amplifiers to the safe level"):
                 self.stale_commands += 1
                 self._disarm_all("stale command")
-            return [None] * n
+            return self._safe_requests
         volts = getattr(value, "volts", None)
         if not isinstance(volts, tuple) or len(volts) != n:
             self.bad_commands += 1
             self._disarm_all("malformed command")
             self._invalid.update(True, f"'{self.topic}'.volts = {volts!r}, expected {n} numbers")
-            return [None] * n
+            return self._safe_requests
         self._stale.update(False)
         self._invalid.update(False)
         for il in self.interlocks:
             if not il.armed:
                 il.arm()  # refused while the channel has a latched fault
-        return list(volts)
+        return volts
 
     def reconfigure(self, value: AmplifierConfig) -> None:
         """Take a new ``[amplifier]``. Raises LiveChangeRefused (nothing changed) for a fixed field,
