@@ -36,9 +36,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from drivers.amd2012 import (HARD_MAX_VOLTS, HARD_MIN_VOLTS, VOLTS_TOLERANCE_V, AmplifierConfig, AmplifierConfigError,
-                             Calibration, check_grid)
-from drivers.amp_grid import AmpGrid, amp_grid, table_counts
+from drivers.amd2012 import (HARD_MAX_VOLTS, HARD_MIN_VOLTS, VOLTS_TOLERANCE_V, AmpGrid, AmplifierConfig,
+                             AmplifierConfigError, Calibration, amp_grid, check_grid, table_counts)
 from drivers.f28069_epwm import EpwmTiming, choose_timing
 from hal.clock import Clock
 from hal.pwm import PwmOutput

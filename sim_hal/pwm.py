@@ -126,7 +126,8 @@ class RecordingPwm(PwmOutput):
         self.writes += 1
         if pulse_ns != self._pulse_ns:
             self._pulse_ns = pulse_ns
-            self._record()
+            self.changes += 1  # _record(), inline: the amplifiers change every frame
+            self.trace.append(int(self._clock.now_ns()), pulse_ns, self._period_ns, self._enabled)
 
     def enable(self, on: bool = True) -> None:
         self._check_fault("enable")
