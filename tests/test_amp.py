@@ -7,7 +7,11 @@ import subprocess
 
 import pytest
 
-from drivers.amd2012 import AmplifierConfig, AmplifierConfigError, Calibration
+from hypothesis import given, settings, strategies as st
+
+from drivers.amd2012 import (AmplifierConfig, AmplifierConfigError, Calibration, amp_grid, count_volts,
+                             nearest_count)
+from drivers.f28069_epwm import choose_timing
 from firmware_py.config import ConfigError, parse_config
 from conftest import caudal_cmd
 
@@ -27,6 +31,31 @@ def test_piecewise_table():
     assert cal.pulse_us_to_volts(1700.0) == pytest.approx(750.0)
     for v in (-500, -250, 0, 700, 1500):
         assert cal.pulse_us_to_volts(cal.volts_to_pulse_us(v)) == pytest.approx(v)
+
+
+TABLES = [((1000.0, -500.0), (2000.0, 1500.0)), ((950.0, -500.0), (1300.0, 100.0), (2050.0, 1500.0)),
+          ((1000.0, -500.0), (1250.0, 0.0), (1500.0, 400.0), (2000.0, 1500.0))]
+
+
+@pytest.mark.parametrize("table", TABLES)
+@pytest.mark.parametrize("period_ns, sysclk_hz", [(5_000_000, 90_000_000), (2_500_000, 90_000_000),
+                                                  (7_300_000, 60_000_001)])
+def test_the_tabulated_grid_is_the_calibration_bit_for_bit(table, period_ns, sysclk_hz):
+    cal, timing = Calibration(table), choose_timing(period_ns, sysclk_hz)
+    grid = amp_grid(cal, timing)
+    assert grid is amp_grid(Calibration(table), timing)  # one table for every channel alike
+    assert grid.first > 0 and grid.last < timing.tbprd and grid.last - grid.first > 1000
+    for c in range(0, timing.tbprd + 1):  # inside the table and beyond its ends, every count
+        assert grid.count_pulse_ns(c) == timing.counts_to_int_ns(c)
+        v = grid.count_volts(c)
+        assert v == count_volts(cal, timing, c) and math.copysign(1.0, v) == math.copysign(1.0, count_volts(cal, timing, c))
+
+
+@settings(max_examples=400, deadline=None)
+@given(table=st.sampled_from(TABLES), volts=st.one_of(st.floats(-2000.0, 3000.0), st.sampled_from([-500.0, 0.0, -0.0, 1500.0])))
+def test_the_grids_nearest_count_is_the_calibrations(table, volts):
+    cal, timing = Calibration(table), choose_timing(5_000_000)
+    assert amp_grid(cal, timing).nearest_count(volts) == nearest_count(cal, timing, volts)
 
 
 @pytest.mark.parametrize("table, match", [

@@ -12,7 +12,7 @@ from hal.linux.serial_port import open_serial
 from hal.linux.sysfs_pwm import SysfsPwm
 from sim_hal.adc import SimAdc
 from sim_hal.clock import VirtualClock
-from sim_hal.pwm import RecordingPwm
+from sim_hal.pwm import PwmEdge, RecordingPwm
 from sim_hal.serial_pipe import PtyPair, memory_pair
 
 
@@ -114,6 +114,32 @@ def test_memory_serial_pair_is_a_null_modem_cable():
     with pytest.raises(serial.SerialException, match="disconnected"):
         host.read(1)
     assert dev.write(b"lost") == 4 and dev.bytes_dropped == 4
+
+
+def test_recording_pwm_keeps_the_last_changes_oldest_first():
+    clock = VirtualClock()
+    pwm = RecordingPwm("amp1", clock, period_ns=5_000_000, history=3)
+    pwm.enable(True)
+    for k in range(1, 6):
+        clock.advance_ns(10)
+        pwm.write_pulse_ns(1_000_000 + k)
+        pwm.write_pulse_ns(1_000_000 + k)  # the same pulse again: not a change
+    assert pwm.writes == 10 and pwm.changes == 6 and len(pwm.trace) == 3
+    assert list(pwm.trace) == [PwmEdge(30, 1_000_003, 5_000_000, True), PwmEdge(40, 1_000_004, 5_000_000, True),
+                               PwmEdge(50, 1_000_005, 5_000_000, True)]
+    assert pwm.trace[0] == pwm.trace[-3] and pwm.trace[-1].pulse_ns == 1_000_005
+    with pytest.raises(IndexError):
+        pwm.trace[3]
+    pwm.enable(False)
+    assert pwm.trace[-1] == PwmEdge(50, 1_000_005, 5_000_000, False) and len(pwm.trace) == 3
+    pwm.trace.clear()
+    assert list(pwm.trace) == [] and len(pwm.trace) == 0
+    clock.advance_ns(5)
+    pwm.set_period_ns(4_000_000)
+    assert list(pwm.trace) == [PwmEdge(55, 1_000_005, 4_000_000, False)]
+    quiet = RecordingPwm("amp2", clock, history=0)  # keeps nothing, counts everything
+    quiet.write_pulse_ns(1000)
+    assert quiet.changes == 1 and list(quiet.trace) == []
 
 
 def test_recording_pwm_and_sim_adc():

@@ -42,7 +42,6 @@ def test_no_garbage_collection_inside_ticks_after_warm_up(profile, tables):
             gc.callbacks.remove(seen)
         assert collections == [], f"{len(collections)} collections inside {profile} ticks: {collections[:3]}"
         # what survived, net: a handful of objects, not one per tick (700 start a collection)
-        print(profile, tables, "grown", grown)
         assert grown < 50, f"{grown} tracked objects outlived 5000 {profile} ticks"
         assert s.firmware.scheduler.tick >= 6000
     finally:
