@@ -279,7 +279,9 @@ class AmpInterlock:
             return self.safe_count, False
         v = float(volts)
         v = self._tmin if self._tmin > v else self._tmax if self._tmax < v else v  # min(max(v, tmin), tmax)
-        count = self._nearest_count(v, target=True)  # clamped: what the channel puts out is not what was asked
+        c = self.grid.nearest_count(v)  # _nearest_count(v, target=True), inline: this runs four times a PWM frame
+        count = self._tlo if c < self._tlo else self._thi if c > self._thi else c
+        # clamped: what the channel puts out is not what was asked
         clamped = not (v == volts and abs(self.grid.count_volts(count) - v) <= VOLTS_TOLERANCE_V)
         if clamped:
             self.counts["clamped"] += 1
@@ -333,9 +335,10 @@ class AmpInterlock:
         slew_limited = stepped != target
         if slew_limited and not first:
             self.counts["slew_limited"] += 1
-        if stepped is not None and (first or self._edge_count is not None
-                                    or self._pulse_ns != self.grid.count_pulse_ns(stepped)):
-            self._write(stepped, budget, first)
+        if stepped is not None:
+            pulse_ns = self.grid.count_pulse_ns(stepped)
+            if first or self._edge_count is not None or self._pulse_ns != pulse_ns:
+                self._write(stepped, pulse_ns, budget, first)
         return self._output(volts if type(volts) is float else _as_request(volts), clamped, slew_limited)
 
     def _gate(self, count: int, pulse_ns: int, volts: float, budget: float) -> str | None:
@@ -349,8 +352,8 @@ class AmpInterlock:
             return f"step of {volts - self._volts:.3f} V exceeds the slew budget {budget:.3f} V"
         return None
 
-    def _write(self, count: int, budget: float, first: bool) -> None:
-        pulse_ns = self.grid.count_pulse_ns(count)
+    def _write(self, count: int, pulse_ns: int, budget: float, first: bool) -> None:
+        """Write ``count`` (whose pulse is ``pulse_ns``) if the final gate lets it through."""
         volts = self.cal.pulse_ns_to_volts(pulse_ns)  # decoded through the table itself: the gate checks what is written
         refused = self._gate(count, pulse_ns, volts, budget)
         if refused is not None:
