@@ -193,8 +193,10 @@ class AmpGrid:
         self.cal = cal
         self.timing = timing
         self.first, self.last = table_counts(cal, timing)
-        self.pulse_ns: tuple[int, ...] = tuple(timing.counts_to_int_ns(c) for c in range(self.first, self.last + 1))
-        self.volts: tuple[float, ...] = tuple(cal.pulse_ns_to_volts(ns) for ns in self.pulse_ns)
+        # timing.counts_to_int_ns(c) and cal.pulse_ns_to_volts(ns), the same integer and float operations, unrolled
+        num, sysclk, xs, ys = timing.prescale * 2_000_000_000, timing.sysclk_hz, cal.pulses_us, cal.volts
+        self.pulse_ns: tuple[int, ...] = tuple([(c * num + sysclk) // (2 * sysclk) for c in range(self.first, self.last + 1)])
+        self.volts: tuple[float, ...] = tuple([_interp(ns / 1000.0, xs, ys) for ns in self.pulse_ns])
         # timing.ns_to_counts_nearest(ns) = (ns * _ns_num + den) // _ns_den, den = _ns_den // 2: the same integers
         self._ns_num = 2 * timing.sysclk_hz
         self._ns_den = 2 * timing.prescale * 1_000_000_000
