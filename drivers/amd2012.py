@@ -179,7 +179,7 @@ class AmpGrid:
     The interlock asks "what voltage does count c put out?" several times per update (the
     target, the slew step, the write), and each answer is a chain of exact integer and
     piecewise-linear arithmetic (:func:`count_volts`); at an update every 5 ms on four channels
-    that chain was most of the amplifier task's CPU time on a Pi-class host. The answers only
+    that chain would be most of the amplifier task's CPU time on a Pi-class host. The answers only
     depend on the calibration table and the ePWM time base, fixed for a running interlock, so
     they are computed once, by the same functions, and looked up: the same numbers bit for bit
     (as a firmware on the F28069 would keep its calibration in a table). Counts outside the

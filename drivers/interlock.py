@@ -354,7 +354,7 @@ class AmpInterlock:
 
     def _write(self, count: int, pulse_ns: int, budget: float, first: bool) -> None:
         """Write ``count`` (whose pulse is ``pulse_ns``) if the final gate lets it through."""
-        volts = self.cal.pulse_ns_to_volts(pulse_ns)  # decoded through the table itself: the gate checks what is written
+        volts = self.cal.pulse_ns_to_volts(pulse_ns)  # through the calibration, not the grid: the gate's own decoding
         refused = self._gate(count, pulse_ns, volts, budget)
         if refused is not None:
             self.counts["gate_refusals"] += 1
