@@ -273,7 +273,7 @@ class AmpInterlock:
     def _target(self, volts: float | None) -> tuple[int, bool]:
         if not self.armed or volts is None:
             return self.safe_count, False
-        if (type(volts) is not float and (isinstance(volts, bool) or not isinstance(volts, (int, float)))
+        if ((type(volts) is not float and (isinstance(volts, bool) or not isinstance(volts, (int, float))))
                 or not math.isfinite(volts)):
             self.counts["nonfinite"] += 1
             return self.safe_count, False
@@ -383,11 +383,12 @@ class AmpInterlock:
             self._stretch()
 
     def _output(self, requested: float | None, clamped: bool, slew_limited: bool) -> AmpChannelOutput:
-        written = self._count is not None
+        count = self._count
+        written = count is not None
         return AmpChannelOutput(  # the fields in order (positional: this runs four times a PWM frame)
             self.channel, requested, self._volts if written else math.nan, self._pulse_ns if written else 0,
-            self._count if written else 0, self.timing.tbprd, self.armed, clamped, slew_limited, self.at_safe_level,
-            self.fault)
+            count if count is not None else 0, self.timing.tbprd, self.armed, clamped, slew_limited,
+            self.at_safe_level, self.fault)
 
     def counters(self) -> dict[str, int]:
         return dict(self.counts)

@@ -45,7 +45,7 @@ def test_the_tabulated_grid_is_the_calibration_bit_for_bit(table, period_ns, sys
     grid = amp_grid(cal, timing)
     assert grid is amp_grid(Calibration(table), timing)  # one table for every channel alike
     assert grid.first > 0 and grid.last < timing.tbprd and grid.last - grid.first > 1000
-    for c in range(0, timing.tbprd + 1):  # inside the table and beyond its ends, every count
+    for c in range(timing.tbprd + 1):  # inside the table and beyond its ends, every count
         assert grid.count_pulse_ns(c) == timing.counts_to_int_ns(c)
         v = grid.count_volts(c)
         assert v == count_volts(cal, timing, c) and math.copysign(1.0, v) == math.copysign(1.0, count_volts(cal, timing, c))

@@ -84,7 +84,7 @@ class AmpTask(ActuatorTask):
         try:
             self.ctx.topics.publish("amp.output", AmpOutput(
                 outs, tuple([il.counts["clamped"] for il in ils]), tuple([il.counts["slew_limited"] for il in ils]),
-                any([il.armed for il in ils]), all([o.at_safe_level for o in outs])), now_ns)
+                any(il.armed for il in ils), all(o.at_safe_level for o in outs)), now_ns)
         except Exception as exc:  # noqa: BLE001 - publishing is not worth a channel
             self.task_errors += 1
             log.warning("amp.output not published: %s", exc)
