@@ -166,8 +166,10 @@ def test_mavproxy_as_the_ground_station(tmp_path: Path) -> None:
             child.sendline("param set SR_CPG 500")  # out of range: refused, the operator is told why
             child.expect("SR_CPG: 500 outside 0..50 Hz")
             child.sendline("param set SR_CPG 2")
-            child.sendline("param show SR_CPG")
-            child.expect(r"SR_CPG\s+2\.0")
+            # read back from the firmware, not from MAVProxy's cache: 'param show' right after the set printed the
+            # cached 10.0 on a busy machine, before the set's PARAM_VALUE came back; the read is answered after the set
+            child.sendline("param fetch SR_CPG")
+            child.expect(r"SR_CPG = 2\.0")
             child.sendline("disarm")
             child.expect("COMPONENT_ARM_DISARM: ACCEPTED")
             child.expect("DISARMED")
