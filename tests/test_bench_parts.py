@@ -25,3 +25,22 @@ def test_the_breakdown_names_each_part_and_adds_up(profile: str) -> None:
                  + sum(b["bus_us_per_tick"].values()) + sum(b["tasks_us_per_tick"].values()) + b["rest_us_per_tick"])
     assert parts_sum == pytest.approx(b["total_us_per_tick"], abs=0.05)
     assert all(v >= 0 for v in b["tasks_us_per_tick"].values())
+
+
+def test_the_rest_is_split_into_the_schedulers_bookkeeping_and_what_is_left() -> None:
+    b = parts.breakdown("dolphin", 0.3)
+    assert b["scheduler_us_per_tick"] > 0 and b["plain_us_per_tick"] > 0
+    assert b["scheduler_us_per_tick"] + b["hooks_and_rest_us_per_tick"] == pytest.approx(b["rest_us_per_tick"], abs=0.02)
+    assert b["wrapper_residual_us_per_tick"] == pytest.approx(max(0.0, b["total_us_per_tick"] - b["plain_us_per_tick"]),
+                                                              abs=0.02)
+
+
+def test_the_schedulers_bookkeeping_grows_with_its_rows() -> None:
+    from firmware_py.scheduler import TaskSpec
+
+    def row(i: int) -> TaskSpec:
+        return TaskSpec(f"t{i}", 0.001, i, 1000.0, lambda now_ns: None)
+
+    one = parts.scheduler_bookkeeping_us([row(0)], 1000.0)
+    many = parts.scheduler_bookkeeping_us([row(i) for i in range(16)], 1000.0)
+    assert 0 < one < many

@@ -122,7 +122,11 @@ def _labelled(b: dict[str, Any]) -> dict[str, float]:
     items.update({f"plant {n}": v for n, v in b.get("plants_us_per_tick", {}).items()})
     items.update({f"bus {n}": v for n, v in b.get("bus_us_per_tick", {}).items()})
     items.update({f"task {n}": v for n, v in b["tasks_us_per_tick"].items()})
-    items["scheduler, hooks and the rest"] = b["rest_us_per_tick"]
+    if "scheduler_us_per_tick" in b:  # the rest split: the scheduler's bookkeeping, and the hooks with what is left
+        items["scheduler's bookkeeping (no-op rows)"] = b["scheduler_us_per_tick"]
+        items["tick hooks, the rest and the timing's residual"] = b["hooks_and_rest_us_per_tick"]
+    else:
+        items["scheduler, hooks and the rest"] = b["rest_us_per_tick"]
     return items
 
 
@@ -137,6 +141,10 @@ def where_rows(r: dict[str, Any]) -> list[Row]:
         for name, v in sorted(_labelled(b).items(), key=lambda kv: -kv[1]):
             rows.append([profile, name, _n(v, 1), f"{100 * v / total:.0f} %" if total else "—"])
         rows.append([profile, "whole tick", _n(total, 1), "100 %"])
+        if "plain_us_per_tick" in b:  # the same tick untimed: the timing's own residual is the difference
+            plain = b["plain_us_per_tick"]
+            rows.append([profile, "whole tick untimed (a plain run, same session)", _n(plain, 1),
+                         f"{100 * plain / total:.0f} %" if total else "—"])
     return rows
 
 
