@@ -322,7 +322,13 @@ bookkeeping). "whole tick" is the CPU time from one tick's end to the next,
 simulator included. "Where a lockstep tick's CPU time goes" is a run of its
 own (tools/bench/parts.py): each device's step, each plant's advance, each bus
 end's send and receive and each task's run timed with the thread CPU clock,
-each part's own time (what it calls that is timed too is taken out).
+each part's own time (what it calls that is timed too is taken out). What no
+part covers is split in two: the scheduler's own bookkeeping (the same task table
+run on no-op rows: each row's due test, its lateness, the clock reads around its
+run, its two statistics), and the tick hooks (the firmware's clock check, the
+world's device loop) with the timing's residual: a timed call costs more in the
+middle of a tick than its no-op calibration says, and "whole tick untimed" (a
+plain run of the same length in the same session) shows by how much.
 
 Two builds: pure Python (the default install) and the optional compiled build
 (`scripts/build-compiled.sh`: mypyc, the same source; docs/DEVELOPING.md). The
