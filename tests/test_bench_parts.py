@@ -44,3 +44,20 @@ def test_the_schedulers_bookkeeping_grows_with_its_rows() -> None:
     one = parts.scheduler_bookkeeping_us([row(0)], 1000.0)
     many = parts.scheduler_bookkeeping_us([row(i) for i in range(16)], 1000.0)
     assert 0 < one < many
+
+
+def test_a_missed_lockstep_goal_counts_the_untimed_tick_and_names_the_largest_parts() -> None:
+    from tools.bench import report
+
+    b = {"total_us_per_tick": 200.0, "plain_us_per_tick": 170.0, "devices_us_per_tick": {"motor": 20.0},
+         "plants_us_per_tick": {"tail": 25.0}, "bus_us_per_tick": {}, "tasks_us_per_tick": {"motor": 30.0},
+         "rest_us_per_tick": 33.0, "scheduler_us_per_tick": 9.0, "hooks_and_rest_us_per_tick": 24.0}
+    r = {"details": {"tickcpu": {"breakdown": {"dolphin": b}}},
+         "machine": {"load_average_1min_start": 1.0, "host_ns_per_iteration": 140.0}}
+    text = report.why(r, "lockstep")
+    assert "a tick takes 170 us of CPU here, 85 us normalised" in text  # untimed: 170 x 70 / 140
+    assert "task motor 30.0" in text and "tick hooks, the rest and the timing's residual 24.0" in text
+    rows = report.where_rows({"details": {"tickcpu": {"breakdown": {"dolphin": b}}}})
+    labels = [row[1] for row in rows]
+    assert "scheduler's bookkeeping (no-op rows)" in labels and labels[-2:] == [
+        "whole tick", "whole tick untimed (a plain run, same session)"]

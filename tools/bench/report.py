@@ -45,9 +45,11 @@ def why(r: dict[str, Any], name: str) -> str:
         if not bp:
             return f"load average {load}"
         host = r["machine"].get("host_ns_per_iteration") or 70.0
+        # the tick untimed (the breakdown's timing adds to every part); older results have only the timed one
+        tick = bp.get("plain_us_per_tick", bp["total_us_per_tick"])
         return (f"{goal}x needs <= {1000 / goal:.0f} us (normalised) per 1 ms tick, firmware and simulator together; "
-                f"a tick takes {bp['total_us_per_tick']:.0f} us of CPU here, {bp['total_us_per_tick'] * 70 / host:.0f} us "
-                f"normalised (largest: {_top(_labelled(bp), 4)}; load average {load})")
+                f"a tick takes {tick:.0f} us of CPU here, {tick * 70 / host:.0f} us normalised (largest, timed: "
+                f"{_top(_labelled(bp), 4)}; load average {load})")
     if name == "parser":
         p = r["details"].get("parser") or {}
         cpu = max((x.get("cpu_frames_per_s") or 0 for x in p.get("runs", {}).values()), default=0)
