@@ -45,9 +45,11 @@ def why(r: dict[str, Any], name: str) -> str:
         if not bp:
             return f"load average {load}"
         host = r["machine"].get("host_ns_per_iteration") or 70.0
+        # the tick untimed (the breakdown's timing adds to every part); older results have only the timed one
+        tick = bp.get("plain_us_per_tick", bp["total_us_per_tick"])
         return (f"{goal}x needs <= {1000 / goal:.0f} us (normalised) per 1 ms tick, firmware and simulator together; "
-                f"a tick takes {bp['total_us_per_tick']:.0f} us of CPU here, {bp['total_us_per_tick'] * 70 / host:.0f} us "
-                f"normalised (largest: {_top(_labelled(bp), 4)}; load average {load})")
+                f"a tick takes {tick:.0f} us of CPU here, {tick * 70 / host:.0f} us normalised (largest, timed: "
+                f"{_top(_labelled(bp), 4)}; load average {load})")
     if name == "parser":
         p = r["details"].get("parser") or {}
         cpu = max((x.get("cpu_frames_per_s") or 0 for x in p.get("runs", {}).values()), default=0)
@@ -122,7 +124,11 @@ def _labelled(b: dict[str, Any]) -> dict[str, float]:
     items.update({f"plant {n}": v for n, v in b.get("plants_us_per_tick", {}).items()})
     items.update({f"bus {n}": v for n, v in b.get("bus_us_per_tick", {}).items()})
     items.update({f"task {n}": v for n, v in b["tasks_us_per_tick"].items()})
-    items["scheduler, hooks and the rest"] = b["rest_us_per_tick"]
+    if "scheduler_us_per_tick" in b:  # the rest split: the scheduler's bookkeeping, and the hooks with what is left
+        items["scheduler's bookkeeping (no-op rows)"] = b["scheduler_us_per_tick"]
+        items["tick hooks, the rest and the timing's residual"] = b["hooks_and_rest_us_per_tick"]
+    else:
+        items["scheduler, hooks and the rest"] = b["rest_us_per_tick"]
     return items
 
 
@@ -137,6 +143,10 @@ def where_rows(r: dict[str, Any]) -> list[Row]:
         for name, v in sorted(_labelled(b).items(), key=lambda kv: -kv[1]):
             rows.append([profile, name, _n(v, 1), f"{100 * v / total:.0f} %" if total else "—"])
         rows.append([profile, "whole tick", _n(total, 1), "100 %"])
+        if "plain_us_per_tick" in b:  # the same tick untimed: the timing's own residual is the difference
+            plain = b["plain_us_per_tick"]
+            rows.append([profile, "whole tick untimed (a plain run, same session)", _n(plain, 1),
+                         f"{100 * plain / total:.0f} %" if total else "—"])
     return rows
 
 
@@ -314,7 +324,13 @@ bookkeeping). "whole tick" is the CPU time from one tick's end to the next,
 simulator included. "Where a lockstep tick's CPU time goes" is a run of its
 own (tools/bench/parts.py): each device's step, each plant's advance, each bus
 end's send and receive and each task's run timed with the thread CPU clock,
-each part's own time (what it calls that is timed too is taken out).
+each part's own time (what it calls that is timed too is taken out). What no
+part covers is split in two: the scheduler's own bookkeeping (the same task table
+run on no-op rows: each row's due test, its lateness, the clock reads around its
+run, its two statistics), and the tick hooks (the firmware's clock check, the
+world's device loop) with the timing's residual: a timed call costs more in the
+middle of a tick than its no-op calibration says, and "whole tick untimed" (a
+plain run of the same length in the same session) shows by how much.
 
 Two builds: pure Python (the default install) and the optional compiled build
 (`scripts/build-compiled.sh`: mypyc, the same source; docs/DEVELOPING.md). The
